@@ -54,9 +54,30 @@ def assert_leaf_rule(search: AMRGridSearch, x: np.ndarray, support: np.ndarray) 
     side = hi[:, 0] - lo[:, 0]
     tol = 1e-9 * side[owner][:, None]
     assert np.all(x >= lo[owner] - tol) and np.all(x <= hi[owner] + tol)
-    rmax = np.zeros(level.shape[0])
+    m = level.shape[0]
+    rmax = np.zeros(m)
     np.maximum.at(rmax, owner, support)
-    assert np.all(rmax > 0) or np.all(support >= 0)
+    # every leaf owns a particle (empty leaves are dropped) and the tree's own
+    # per-leaf counts and linked lists hold exactly the particles that name it
+    count = np.bincount(owner, minlength=m)
+    assert count.shape[0] == m and np.all(count >= 1), "a leaf without particles"
+    assert np.array_equal(search._tree["lcount"], count)
+    head, nxt = search._tree["head"], search._tree["nxt"]
+    walked = np.full(x.shape[0], -1)
+    for leaf in range(m):
+        i, steps = int(head[leaf]), 0
+        while i >= 0:
+            assert walked[i] == -1 and steps < count[leaf], "a particle listed twice"
+            walked[i] = leaf
+            i, steps = int(nxt[i]), steps + 1
+        assert steps == count[leaf]
+    assert np.array_equal(walked, owner)
+    # the leaf's max support from the sorted supports of each leaf (not maximum.at)
+    order = np.lexsort((support, owner))
+    last = np.cumsum(count) - 1
+    assert np.array_equal(support[order][last], rmax)
+    if np.all(support > 0):
+        assert np.all(rmax > 0)
     assert np.all(side >= rmax)
     capped = (level == 0) | (level == search.kmax)
     assert np.all((side < 2 * search.alpha * rmax) | capped)
