@@ -158,13 +158,32 @@ def test_mie_gruneisen_principal_hugoniot():
         assert c > c0
 
 
+def _shock_state(material, up):
+    """(Us, p, rho) of the shock that gives a particle velocity ``up`` in ``material``,
+    found from the project's EOS alone: the compression eta = 1 - rho0/rho where the EOS
+    pressure at the Rankine-Hugoniot energy e = up^2/2 meets the momentum jump
+    p = rho0 Us up = rho0 up^2 / eta (mass: Us = up / eta)."""
+    from scipy.optimize import brentq
+
+    rho0 = material["density"]
+
+    def mismatch(eta):
+        p, _ = p_and_c(material, rho0 / (1.0 - eta), 0.5 * up * up)
+        return p - rho0 * up * up / eta
+
+    eta = brentq(mismatch, 1e-4, 0.7, xtol=1e-14, rtol=1e-14)
+    return up / eta, rho0 * up * up / eta, rho0 / (1.0 - eta)
+
+
 def test_mie_gruneisen_symmetric_impact_6150():
-    up = 6150.0 / 2.0
-    us = 5328.0 + 1.338 * up
+    """Al 2024 onto Al 2024 at 6150 m/s, the library material through the project's
+    EOS: Us = 9442 m/s and p = 80.9 GPa (Us = c0 + s up with Steinberg's c0, s)."""
+    from impactsph.materials import get_material
+
+    us, p, rho = _shock_state(get_material("Al2024-T351"), 6150.0 / 2.0)
     assert us == pytest.approx(9442.0, abs=1.0)
-    rho = 2785.0 * us / (us - up)
-    p, _ = p_and_c(mg_material(), rho, 0.5 * up * up)
     assert p == pytest.approx(80.9e9, rel=2e-3)
+    assert rho == pytest.approx(2785.0 * 9442.0 / (9442.0 - 3075.0), rel=2e-4)
 
 
 def _isentrope_c2(material, rho, e, burn=1.0, rel=1e-5):

@@ -48,8 +48,21 @@ def _run(deck):
 
 
 def test_hugoniot_pressure_of_the_case():
+    """The deck's own aluminium through the project's EOS: at the Hugoniot density
+    rho = rho0 Us / (Us - up) and energy e = up^2 / 2 of up = v / 2 its pressure is
+    rho0 Us up = 3.777 GPa, between the spall strengths that fail (1, 3 GPa) and the
+    one that does not (4 GPa)."""
+    from impactsph.eos import eos_pressure
+    from impactsph.materials.table import build_material_table
+
+    table = build_material_table(load_deck(_plate_impact()).resolved_materials())
     up = 0.5 * V
-    assert RHO0 * (C0 + S * up) * up == pytest.approx(3.777e9, rel=1e-3)
+    us = C0 + S * up
+    p, _ = eos_pressure(table.eos_type[0], table.eos_params[0], table.density[0],
+                        RHO0 * us / (us - up), 0.5 * up * up, 1.0)
+    assert p == pytest.approx(3.777e9, rel=1e-3)
+    assert p == pytest.approx(RHO0 * us * up, rel=1e-9)
+    assert 3.0e9 < p < 4.0e9
 
 
 @pytest.mark.parametrize("spall_strength", [1.0e9, 3.0e9])
