@@ -1,9 +1,11 @@
-"""Sod shock tube at three resolutions: L1 errors of density, velocity and
-pressure against the exact Riemann solution (t = 0.2), as a markdown table.
+"""Sod shock tube at four resolutions: L1 errors of density, velocity and
+pressure against the exact Riemann solution (t = 0.2), as a markdown table,
+and the rows as JSON (kept in docs/verification/sod_convergence.json).
 
-    python scripts/sod_convergence.py
+    python scripts/sod_convergence.py [--out docs/verification/sod_convergence.json]
 """
 
+import argparse
 import json
 import sys
 import time
@@ -18,8 +20,13 @@ from riemann import sample  # noqa: E402
 
 from impactsph import Simulation  # noqa: E402
 
+DEFAULT_OUT = ROOT / "docs" / "verification" / "sod_convergence.json"
 
-def main() -> None:
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=str(DEFAULT_OUT), help="JSON file (default: %(default)s)")
+    args = ap.parse_args(argv)
     with open(ROOT / "examples" / "sod.toml", "rb") as f:
         base = tomllib.load(f)
     rows = []
@@ -48,6 +55,14 @@ def main() -> None:
     for r in rows:
         print(f"| {r['particles']} | {r['L1_density']:.4f} | {r['L1_velocity']:.4f} | "
               f"{r['L1_pressure']:.4f} | {r['energy_relative_change']:.1e} |")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({
+        "case": "sod", "deck": "examples/sod.toml", "command": "python scripts/sod_convergence.py",
+        "exact": "tests/riemann.py, left (1, 0, 1), right (0.125, 0, 0.1), gamma 1.4",
+        "measure": "L1 = sum |q - exact| m/rho over |x| < 0.45; equal-mass particles (right spacing 8 dx)",
+        "rows": rows}, indent=1) + "\n")
+    print(f"wrote {out}", file=sys.stderr)
 
 
 if __name__ == "__main__":
