@@ -111,40 +111,63 @@ def test_bad_spall_strength_named():
 
 # ------------------------------------------------------------------ checkpoints
 
-
-def test_resume_across_failure_is_bit_identical(tmp_path):
-    """The damage flags are checkpointed: stopped after the target has spalled and
-    resumed, the run ends bit for bit where the straight run ends."""
-    from runhelp import assert_same_state, run_cli, write_deck
-
-    deck = _plate_impact(1.0e9)
-    deck["output"] = {"checkpoint_every": 1.0e-6}
-    path = write_deck(tmp_path, "spall", deck)
-    straight, stopped = tmp_path / "straight", tmp_path / "stopped"
-    for out, steps in ((straight, 2600), (stopped, 2000)):
-        proc = run_cli("run", path, "--out", out, "--max-steps", steps, "--quiet")
-        assert proc.returncode == 0, proc.stderr
-    from impactsph.io import latest_checkpoint, read_checkpoint
-
-    arrays, _ = read_checkpoint(latest_checkpoint(stopped))
-    assert arrays["damage"].sum() > 0  # failed before the stop
-    proc = run_cli("run", path, "--resume", stopped, "--max-steps", 2600, "--quiet")
-    assert proc.returncode == 0, proc.stderr
-    assert assert_same_state(straight, stopped) == 2600
+STEPS = 2600  # the target has spalled by step ~1800 (1.08 us)
 
 
-def test_resume_from_a_checkpoint_without_damage(tmp_path):
-    """Checkpoints written before tensile failure existed (no ``damage`` array) resume
-    as intact material."""
-    import h5py
+@pytest.fixture(scope="module")
+def spall_run(tmp_path_factory):
+    """(deck path, straight run to STEPS) for the spalling deck (spall_strength 1 GPa)."""
     from runhelp import run_cli, write_deck
 
-    from impactsph.io import latest_checkpoint
+    tmp = tmp_path_factory.mktemp("spall")
+    deck = _plate_impact(1.0e9)
+    deck["output"] = {"checkpoint_every": 1.0e-6}
+    path = write_deck(tmp, "spall", deck)
+    straight = tmp / "straight"
+    proc = run_cli("run", path, "--out", straight, "--max-steps", STEPS, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    return path, straight
 
-    path = write_deck(tmp_path, "impact", _plate_impact(None))
+
+def test_resume_across_failure_is_bit_identical(spall_run, tmp_path):
+    """The damage flags are checkpointed: stopped after the target has spalled and
+    resumed, the run ends bit for bit where the straight run ends."""
+    from runhelp import assert_same_state, run_cli
+
+    from impactsph.io import latest_checkpoint, read_checkpoint
+
+    path, straight = spall_run
+    stopped = tmp_path / "stopped"
+    proc = run_cli("run", path, "--out", stopped, "--max-steps", 2000, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    arrays, _ = read_checkpoint(latest_checkpoint(stopped))
+    assert arrays["damage"].sum() > 0  # failed before the stop
+    proc = run_cli("run", path, "--resume", stopped, "--max-steps", STEPS, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert assert_same_state(straight, stopped) == STEPS
+
+
+def test_resume_from_a_checkpoint_without_damage(spall_run, tmp_path):
+    """Checkpoints written before tensile failure existed (no ``damage`` array) resume
+    as intact material: a checkpoint of the spalling deck taken before any particle
+    failed, its ``damage`` deleted, resumes past the spall and ends bit for bit where
+    the straight run ends (failed particles included)."""
+    import h5py
+    from runhelp import assert_same_state, final_state, run_cli
+
+    from impactsph.io import latest_checkpoint, read_checkpoint
+
+    path, straight = spall_run
     out = tmp_path / "run"
     assert run_cli("run", path, "--out", out, "--max-steps", 50, "--quiet").returncode == 0
-    with h5py.File(latest_checkpoint(out), "r+") as f:
+    ck = latest_checkpoint(out)
+    arrays, attrs = read_checkpoint(ck)
+    assert attrs["step"] == 50 and not arrays["damage"].any()  # intact when it was written
+    with h5py.File(ck, "r+") as f:
         del f["damage"]
-    proc = run_cli("run", path, "--resume", out, "--max-steps", 80, "--quiet")
+    assert "damage" not in read_checkpoint(ck)[0]
+    proc = run_cli("run", path, "--resume", out, "--max-steps", STEPS, "--quiet")
     assert proc.returncode == 0, proc.stderr
+    assert assert_same_state(straight, out) == STEPS
+    damage = final_state(out)[0]["damage"]
+    assert damage.sum() > 0 and np.all((damage == 0.0) | (damage == 1.0))
