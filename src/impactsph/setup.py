@@ -10,7 +10,8 @@ from .deck import DeckError
 from .eos import eos_pressure
 from .eos.jwl import lighting_times
 from .materials.table import EOS_JWL, MaterialTable, build_material_table
-from .shapes import contains, lattice_points
+from .shapes import bounding_box, contains, lattice_points
+from .sizing import check_deck_fits
 from .state import State
 
 ROOM_TEMPERATURE = 293.0
@@ -52,35 +53,47 @@ def _energy_from_state(table, mat, material, rho, *, internal_energy=None, press
     return None
 
 
+def _lattice_origin(shape, dim: int, symmetry: list[Plane]) -> np.ndarray:
+    """The lattice phase of a body: its shape's lower bound, moved onto each
+    symmetry plane along that plane's axis (so the plane lies between layers)."""
+    lo, _ = bounding_box(shape, dim)
+    origin = lo.copy()
+    for plane in symmetry:
+        origin[plane.axis] = plane.position
+    return origin
+
+
 def build_state(deck) -> tuple[State, MaterialTable, list[Plane], list[str]]:
     """Make the initial state. Returns (state, material table, planes, material names).
 
     Raises DeckError (naming the key) for geometry errors: a body with no
-    particles, bodies that overlap, a body reaching through a wall."""
+    particles, bodies that overlap, a body reaching through a wall, and for a
+    run whose estimated memory exceeds the machine's (``sizing``), before any
+    lattice is built."""
     dim = deck.dimension
     materials = deck.resolved_materials()
     names = list(materials)
     table = build_material_table(materials)
     planes = planes_from_deck(deck.boundaries)
     h_over_dx = deck.sph.h_over_dx
+    symmetry = [plane for plane in planes if plane.kind == "symmetry"]
+    origins = [_lattice_origin(body.shape, dim, symmetry) for body in deck.bodies]
+    check_deck_fits(deck, symmetry, origins)  # before any lattice is built
+
+    def kept_by_symmetry(pts):
+        mask = np.ones(pts.shape[0], dtype=bool)
+        for plane in symmetry:
+            mask &= plane.kept(pts)
+        return mask
+
     parts = []
     next_id = 0
     for ib, body in enumerate(deck.bodies):
         key = f"bodies[{ib}]"
         dx = float(body.spacing)
-        from .shapes import bounding_box
-
-        lo, _ = bounding_box(body.shape, dim)
-        origin = lo.copy()
-        for plane in planes:
-            if plane.kind == "symmetry":
-                origin[plane.axis] = plane.position
-        pts = lattice_points(body.shape, dim, dx, origin)
+        pts = lattice_points(body.shape, dim, dx, origins[ib], keep=kept_by_symmetry)
         for k, plane in enumerate(planes):
-            kept = plane.kept(pts)
-            if plane.kind == "symmetry":
-                pts = pts[kept]
-            elif not np.all(kept):
+            if plane.kind != "symmetry" and not np.all(plane.kept(pts)):
                 raise DeckError(None, f"{key}.shape", f"reaches through the wall boundaries[{k}]")
         if pts.shape[0] == 0:
             raise DeckError(None, f"{key}.shape",

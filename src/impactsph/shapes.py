@@ -6,6 +6,8 @@ its keys as in INTERFACE.md section 3) and points (N, dim) [m].
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -63,16 +65,43 @@ def contains(shape, points: np.ndarray, tol: float = 0.0) -> np.ndarray:
     raise ValueError(f"unknown shape type {shape.type!r}")
 
 
-def lattice_points(shape, dim: int, spacing: float, origin: np.ndarray) -> np.ndarray:
-    """Points of the cubic lattice origin + (k + 1/2) spacing that fall inside
-    the shape: (M, dim) [m].  ``origin`` (dim,) fixes the lattice phase (a
-    symmetry plane position, or the shape's lower bound)."""
+LATTICE_CHUNK = 1 << 21  # lattice points tested at a time (bounded memory)
+
+
+def lattice_axes(shape, dim: int, spacing: float, origin: np.ndarray) -> list[tuple[int, int]]:
+    """Index ranges [k0, k1) per axis of the lattice origin + (k + 1/2) spacing
+    that covers the shape's bounding box (one layer beyond it on each side)."""
     lo, hi = bounding_box(shape, dim)
-    axes = []
+    out = []
     for d in range(dim):
-        k0 = int(np.floor((lo[d] - origin[d]) / spacing)) - 1
-        k1 = int(np.ceil((hi[d] - origin[d]) / spacing)) + 1
-        axes.append(origin[d] + (np.arange(k0, k1) + 0.5) * spacing)
-    grids = np.meshgrid(*axes, indexing="ij")
-    pts = np.stack([g.ravel() for g in grids], axis=1)
-    return pts[contains(shape, pts)]
+        k0 = math.floor((lo[d] - origin[d]) / spacing) - 1
+        k1 = math.ceil((hi[d] - origin[d]) / spacing) + 1
+        out.append((k0, k1))
+    return out
+
+
+def lattice_points(shape, dim: int, spacing: float, origin: np.ndarray, keep=None) -> np.ndarray:
+    """Points of the cubic lattice origin + (k + 1/2) spacing that fall inside
+    the shape (and where ``keep(points) -> mask`` holds, if given): (M, dim) [m].
+    ``origin`` (dim,) fixes the lattice phase (a symmetry plane position, or the
+    shape's lower bound).
+
+    The lattice over the bounding box is visited in chunks of ``LATTICE_CHUNK``
+    points in C order, so memory is bounded by the chunk and the kept points,
+    not by the box; the points come out in the same (C) order."""
+    axes = lattice_axes(shape, dim, spacing, origin)
+    sizes = tuple(k1 - k0 for k0, k1 in axes)
+    k0 = np.array([a for a, _ in axes], dtype=np.int64)
+    total = math.prod(sizes)
+    parts = []
+    for start in range(0, total, LATTICE_CHUNK):
+        flat = np.arange(start, min(start + LATTICE_CHUNK, total), dtype=np.int64)
+        idx = np.stack(np.unravel_index(flat, sizes), axis=1)
+        pts = origin[:dim] + (idx + k0 + 0.5) * spacing
+        mask = contains(shape, pts)
+        if keep is not None:
+            mask &= keep(pts)
+        parts.append(pts[mask])
+    if not parts:
+        return np.zeros((0, dim))
+    return np.concatenate(parts)
