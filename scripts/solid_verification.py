@@ -23,8 +23,10 @@ Cases (each a deck in examples/):
 ``--quick`` runs the low-resolution twins the tests use.  The measuring functions here
 are also what tests/test_verification_solids.py calls (with smaller decks).
 
-Output: OUT/results.json (every number, with resolution and wall time), OUT/<case>*.png,
-and the run directories of the 2D/3D cases under OUT/runs/.
+Output: OUT/results.json or ``--results FILE`` (every number, with resolution and wall
+time, and under "commands" the options that produced each case), OUT/<case>*.png, and the
+run directories of the 2D/3D cases under OUT/runs/.  The kept results are in
+docs/verification/ (solids_*.json; docs/verification/README.md names the command of each).
 """
 
 from __future__ import annotations
@@ -698,6 +700,9 @@ def _strip(r: dict) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", required=True, help="output directory (JSON + PNG)")
+    ap.add_argument("--results", default=None,
+                    help="JSON file of the results (default: OUT/results.json); the kept ones "
+                         "are in docs/verification/")
     ap.add_argument("--cases", default="plate,precursor,rings,cantilever,taylor")
     ap.add_argument("--quick", action="store_true", help="the low-resolution CI twins")
     ap.add_argument("--threads", type=int, default=None, help="numba threads")
@@ -726,8 +731,17 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cases = [c.strip() for c in args.cases.split(",") if c.strip()]
-    results_path = out / "results.json"
+    results_path = Path(args.results) if args.results else out / "results.json"
+    results_path.parent.mkdir(parents=True, exist_ok=True)
     results = json.loads(results_path.read_text()) if results_path.exists() else {}
+    # the command behind each case's numbers
+    command = " ".join(["python scripts/solid_verification.py"]
+                       + list(sys.argv[1:] if argv is None else argv))
+    for case, key in (("plate", "plate_impact"), ("precursor", "elastic_precursor"),
+                      ("rings", "rubber_rings"), ("cantilever", "cantilever_plate"),
+                      ("taylor", "taylor_bar")):
+        if case in cases:
+            results.setdefault("commands", {})[key] = command
 
     def save():
         results_path.write_text(json.dumps(results, indent=1, default=float))
