@@ -19,7 +19,9 @@ W warm-up steps run first (numba compilation, first neighbor build and the
 first Morton sort are excluded; one incremental neighbor update is forced so
 that loading its kernels is excluded too), then K timed steps through the same calls
 the run driver makes per step (Solver.step, the finiteness and bound checks,
-maybe_resort, stable_dt).  One JSON line on stdout.
+maybe_resort, stable_dt).  ``rate_evaluations_per_step`` is counted: the calls of
+the neighbor-sum kernels (rates, summation density, kernel-gradient correction)
+made during the timed steps, per step.  One JSON line on stdout.
 """
 
 from __future__ import annotations
@@ -154,21 +156,25 @@ def main(argv=None) -> int:
     if prof is not None:
         prof.reset()
     nbr_sum = 0.0
-    ru0 = resource.getrusage(resource.RUSAGE_SELF)
-    t0 = time.perf_counter()
-    for _ in range(args.steps):
-        new = solver.step(state, dt)
-        if not is_finite_state(new) or np.max(np.abs(new.x - center[None, :])) > bound:
-            print(json.dumps({"error": "non-finite state or particles out of bounds",
-                              "step": new.step}))
-            return 1
-        state = new
-        sim.state = state
-        solver.maybe_resort(state)
-        dt = solver.stable_dt(state)
-        nbr_sum += solver.nlist.n_pairs_directed
-    seconds = time.perf_counter() - t0
-    ru1 = resource.getrusage(resource.RUSAGE_SELF)
+    sums = _CallCounter()  # counts the neighbor sums of the timed steps only
+    try:
+        ru0 = resource.getrusage(resource.RUSAGE_SELF)
+        t0 = time.perf_counter()
+        for _ in range(args.steps):
+            new = solver.step(state, dt)
+            if not is_finite_state(new) or np.max(np.abs(new.x - center[None, :])) > bound:
+                print(json.dumps({"error": "non-finite state or particles out of bounds",
+                                  "step": new.step}))
+                return 1
+            state = new
+            sim.state = state
+            solver.maybe_resort(state)
+            dt = solver.stable_dt(state)
+            nbr_sum += solver.nlist.n_pairs_directed
+        seconds = time.perf_counter() - t0
+        ru1 = resource.getrusage(resource.RUSAGE_SELF)
+    finally:
+        neighbor_sums = sums.stop()
     cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
     n = state.n
     steps = args.steps
@@ -200,7 +206,9 @@ def main(argv=None) -> int:
         "list_neighbors_per_particle_mean": nbr_sum / steps / max(n, 1),
         "interacting_neighbors_per_particle": interacting,
         "candidates_per_particle": nl.candidates / max(n, 1),
-        "rate_evaluations_per_step": 1 + (1 if sim.options.summation else 0),
+        # neighbor sums counted over the timed steps (rates, summation density, B^-1)
+        "rate_evaluations_per_step": sum(neighbor_sums.values()) / steps,
+        "neighbor_sums_per_step": {k: v / steps for k, v in neighbor_sums.items()},
         "seconds_neighbors": solver.timing.neighbors - t_nb0,
         "seconds_physics": solver.timing.physics - t_ph0,
         "seconds_other": seconds - (solver.timing.neighbors - t_nb0) - (solver.timing.physics - t_ph0),
@@ -221,6 +229,33 @@ def main(argv=None) -> int:
         out["profile"] = prof.report(steps)
     print(json.dumps(out))
     return 0
+
+
+class _CallCounter:
+    """Counts the calls of the engine module's neighbor-sum kernels (as the engine
+    binds them) until stop(), which puts the originals back."""
+
+    NAMES = ("compute_rates", "summation_density", "kernel_gradient_correction")
+
+    def __init__(self):
+        from impactsph import engine
+
+        self.engine = engine
+        self.calls = dict.fromkeys(self.NAMES, 0)
+        self.original = {name: getattr(engine, name) for name in self.NAMES}
+        for name, fn in self.original.items():
+            setattr(engine, name, self._counted(name, fn))
+
+    def _counted(self, name, fn):
+        def counted(*a, **k):
+            self.calls[name] += 1
+            return fn(*a, **k)
+        return counted
+
+    def stop(self) -> dict[str, int]:
+        for name, fn in self.original.items():
+            setattr(self.engine, name, fn)
+        return dict(self.calls)
 
 
 def _threading_layer() -> str:

@@ -30,16 +30,26 @@ def run(*argv) -> dict:
     return json.loads(lines[0])
 
 
-@pytest.mark.parametrize("case,dim,density", [("solid", 2, "continuity"), ("hydro", 3, "summation")])
-def test_step_throughput_json_line(case, dim, density):
+@pytest.mark.parametrize("case,dim,density,corrected", [("solid", 2, "continuity", False),
+                                                         ("hydro", 3, "summation", False),
+                                                         ("hydro", 2, "summation", True)])
+def test_step_throughput_json_line(case, dim, density, corrected):
+    extra = ["--corrected-kernel"] if corrected else []
     out = run("--case", case, "--dim", str(dim), "--n", "400", "--steps", "3", "--warmup", "1",
-              "--density", density, "--search", "uniform")
+              "--density", density, "--search", "uniform", *extra)
     for key in REQUIRED:
         assert key in out, key
     assert out["case"] == case and out["dim"] == dim and out["steps"] == 3
     side = round(400 ** (1.0 / dim))
     assert abs(out["n"] - side**dim) <= side ** (dim - 1)
-    assert out["rate_evaluations_per_step"] == (2 if density == "summation" else 1)
+    # counted calls of the neighbor-sum kernels in the timed steps: one rate sum per
+    # step, one more for summation density, one more for the B^-1 kernel correction
+    summation = density == "summation"
+    assert out["neighbor_sums_per_step"] == {"compute_rates": 1.0,
+                                             "summation_density": 1.0 if summation else 0.0,
+                                             "kernel_gradient_correction": 1.0 if corrected else 0.0}
+    assert out["rate_evaluations_per_step"] == 1 + summation + corrected
+    assert out["corrected_kernel_gradient"] is corrected
     # pairs inside the support, r < 2 h = 2.6 dx: pi 2.6^2 = 21 (2D), 4/3 pi 2.6^3 = 74 (3D)
     # in the bulk, fewer at the free surfaces of a tiny block
     bulk = math.pi * 2.6**2 if dim == 2 else 4.0 / 3.0 * math.pi * 2.6**3
