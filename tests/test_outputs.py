@@ -19,9 +19,6 @@ from impactsph.driver import STATS_COLUMNS
 from impactsph.io import checkpoint_path, load_run, read_checkpoint, read_stats, read_summary
 from impactsph.io.vtk import read_pvd
 
-vtk = pytest.importorskip("vtk")
-from vtk.util.numpy_support import vtk_to_numpy  # noqa: E402
-
 BASE_FIELDS = {  # name -> components
     "density": 1, "pressure": 1, "velocity": 3, "internal_energy": 1, "smoothing_length": 1,
     "mass": 1, "material": 1, "body": 1, "id": 1, "sound_speed": 1, "temperature": 1,
@@ -42,6 +39,11 @@ TIMING_KEYS = {"neighbor_search_seconds", "physics_seconds", "io_seconds"}
 
 
 def vtk_read(path: Path) -> dict[str, np.ndarray]:
+    """Point data of a .vtu through VTK's own reader.  vtk is imported here, plainly
+    (it is in the test extras: without it the reader tests fail, the rest still run)."""
+    import vtk
+    from vtk.util.numpy_support import vtk_to_numpy
+
     reader = vtk.vtkXMLUnstructuredGridReader()
     reader.SetFileName(str(path))
     reader.Update()
@@ -54,6 +56,7 @@ def vtk_read(path: Path) -> dict[str, np.ndarray]:
         out[arr.GetName()] = vtk_to_numpy(arr)
     out["_cells"] = grid.GetNumberOfCells()
     out["_cell_type"] = grid.GetCellType(0) if grid.GetNumberOfCells() else None
+    out["_vertex_type"] = vtk.VTK_VERTEX
     return out
 
 
@@ -62,7 +65,7 @@ def check_snapshot(path: Path, fields: dict[str, int], n: int) -> dict[str, np.n
     v = vtk_read(path)
     m = meshio.read(path)
     assert v["points"].shape == (n, 3) and m.points.shape == (n, 3)
-    assert v["_cells"] == n and v["_cell_type"] == vtk.VTK_VERTEX
+    assert v["_cells"] == n and v["_cell_type"] == v["_vertex_type"]
     assert np.array_equal(v["points"], m.points)
     missing_vtk = set(fields) - set(v)
     missing_meshio = set(fields) - set(m.point_data)
