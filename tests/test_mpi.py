@@ -1,8 +1,10 @@
 """Distributed runs (parallel/): decomposition and halo kernels in-process,
 then ``mpiexec -n 2 impactsph run`` against the serial run.
 
-The mpiexec tests skip cleanly when mpiexec or mpi4py is missing.  Every
-process runs with NUMBA_NUM_THREADS=1 (2 ranks on the 2 CI cores)."""
+mpi4py is a hard dependency and the mpiexec tests run by default: a missing mpi4py
+or mpiexec fails them (it does not skip them).  They carry the ``mpi`` marker, so
+``-m "not mpi"`` deselects them.  Every process runs with NUMBA_NUM_THREADS=1
+(2 ranks on the 2 CI cores)."""
 
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ import time
 import tomllib
 from pathlib import Path
 
+import mpi4py  # noqa: F401  (a hard dependency: without it this module fails to import)
 import numpy as np
 import pytest
 import tomli_w
@@ -33,14 +36,14 @@ from impactsph.parallel.decomposition import (
 from impactsph.parallel.halo import cell_boxes, cell_keys, match_cells, select_halo
 
 MPIEXEC = shutil.which("mpiexec")
-try:
-    import mpi4py  # noqa: F401
 
-    HAVE_MPI4PY = True
-except ImportError:  # pragma: no cover
-    HAVE_MPI4PY = False
 
-needs_mpi = pytest.mark.skipif(MPIEXEC is None or not HAVE_MPI4PY, reason="mpiexec / mpi4py not available")
+def _mpiexec() -> str:
+    """The MPI launcher; a clear failure (not a skip) when there is none."""
+    if MPIEXEC is None:
+        pytest.fail("mpiexec not found on PATH: the mpiexec tests need an MPI launcher "
+                    "(install MPI, e.g. Open MPI or MPICH, or deselect them with -m 'not mpi')")
+    return MPIEXEC
 
 
 # ------------------------------------------------------------ decomposition
@@ -211,7 +214,7 @@ def _impactsph(args, ranks=1, timeout=180):
     process group (mpiexec and its ranks) is killed, so no rank is left behind."""
     cmd = [shutil.which("impactsph") or "impactsph"]
     if ranks > 1:
-        cmd = [MPIEXEC, "-n", str(ranks)] + cmd
+        cmd = [_mpiexec(), "-n", str(ranks)] + cmd
     proc = subprocess.Popen(cmd + list(map(str, args)), env=_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
@@ -254,8 +257,7 @@ def _assert_close(a: dict, b: dict, rtol: float = 1e-8):
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    if MPIEXEC is None or not HAVE_MPI4PY:
-        pytest.skip("mpiexec / mpi4py not available")
+    _mpiexec()
     tmp = tmp_path_factory.mktemp("mpi")
     deck = _sedov_deck(tmp)
     out = {"deck": deck, "tmp": tmp}
@@ -272,7 +274,7 @@ def runs(tmp_path_factory):
     return out
 
 
-@needs_mpi
+@pytest.mark.mpi
 def test_two_ranks_equal_serial(runs):
     mpi, serial = runs["mpi"], runs["serial"]
     _assert_close(_final(mpi), _final(serial))
@@ -298,7 +300,7 @@ def test_two_ranks_equal_serial(runs):
     assert len(rows) == len((serial / "stats.csv").read_text().strip().splitlines())
 
 
-@needs_mpi
+@pytest.mark.mpi
 def test_recut_and_migration_equal_serial(runs, tmp_path):
     """Re-cut at every chance (threshold 0): particles migrate between the
     ranks during the run and the result still equals the serial run."""
@@ -315,7 +317,7 @@ def test_recut_and_migration_equal_serial(runs, tmp_path):
     assert par["imbalance_threshold"] == 0.0
 
 
-@needs_mpi
+@pytest.mark.mpi
 def test_checkpoint_two_ranks_resumes_on_one(runs, tmp_path):
     proc = _impactsph(["run", runs["deck"], "--resume", runs["mpi20"], "--out", tmp_path / "r",
                        "--max-steps", 40, "--quiet"])
@@ -330,7 +332,7 @@ def test_checkpoint_two_ranks_resumes_on_one(runs, tmp_path):
     assert len(sizes) >= 3 and len(set(sizes)) == 1
 
 
-@needs_mpi
+@pytest.mark.mpi
 def test_checkpoint_one_rank_resumes_on_two(runs, tmp_path):
     proc = _impactsph(["run", runs["deck"], "--resume", runs["serial20"], "--out", tmp_path / "r",
                        "--max-steps", 40, "--quiet"], ranks=2)
@@ -340,7 +342,7 @@ def test_checkpoint_one_rank_resumes_on_two(runs, tmp_path):
     assert summary["ranks"] == 2 and summary["steps"] == 40
 
 
-@needs_mpi
+@pytest.mark.mpi
 def test_resume_on_same_ranks_is_bit_for_bit(runs, tmp_path):
     proc = _impactsph(["run", runs["deck"], "--resume", runs["mpi20"], "--out", tmp_path / "r",
                        "--max-steps", 40, "--quiet"], ranks=2)
@@ -379,7 +381,7 @@ def _solid_deck(tmp: Path, corrected_kernel: bool = False, search: str = "unifor
     return path
 
 
-@needs_mpi
+@pytest.mark.mpi
 @pytest.mark.parametrize("corrected_kernel,search", [(False, "uniform"), (True, "uniform"),
                                                      (False, "amr_loose")])
 def test_solid_on_wall_two_ranks_equal_serial(tmp_path, corrected_kernel, search):
@@ -395,7 +397,7 @@ def test_solid_on_wall_two_ranks_equal_serial(tmp_path, corrected_kernel, search
         float(np.max(b["plastic_strain"])), 1e-12)
 
 
-@needs_mpi
+@pytest.mark.mpi
 def test_density_floor_and_h_bound_two_ranks_equal_serial(tmp_path):
     """A block without tension (pressure_min = 0) torn in two: the continuity density floor
     and the h bound (per-particle reference density and h, migrated between ranks) are
@@ -422,7 +424,7 @@ def test_density_floor_and_h_bound_two_ranks_equal_serial(tmp_path):
         assert h[side].max() == pytest.approx(1.02 * 1.3 * dx, rel=1e-12)  # and the h bound
 
 
-@needs_mpi
+@pytest.mark.mpi
 def test_tensile_failure_two_ranks_equal_serial(tmp_path):
     """A symmetric plate impact in 2D that spalls (spall_strength): the damage flags and the
     no-tension cut computed on each rank (pressure sent through the halo) == serial."""
@@ -459,7 +461,7 @@ if comm.Get_rank() == 0:
 """
 
 
-@needs_mpi
+@pytest.mark.mpi
 def test_python_api_on_two_ranks(tmp_path):
     """Simulation.from_deck(..., comm=world_comm()) under mpiexec, gathered
     with gather_particles, equals the serial Simulation."""
@@ -469,7 +471,7 @@ def test_python_api_on_two_ranks(tmp_path):
     deck = _sedov_deck(tmp_path)
     script = tmp_path / "api.py"
     script.write_text(_API_SCRIPT)
-    cmd = [MPIEXEC, "-n", "2", sys.executable, str(script), str(deck), str(tmp_path / "o"),
+    cmd = [_mpiexec(), "-n", "2", sys.executable, str(script), str(deck), str(tmp_path / "o"),
            str(tmp_path / "f.npz")]
     proc = subprocess.run(cmd, env=_env(), capture_output=True, text=True, timeout=180,
                           start_new_session=True)
@@ -482,7 +484,7 @@ def test_python_api_on_two_ranks(tmp_path):
     _assert_close(got, ref)
 
 
-@needs_mpi
+@pytest.mark.mpi
 def test_deck_error_on_two_ranks(tmp_path):
     deck = tmp_path / "bad.toml"
     text = _sedov_deck(tmp_path).read_text().replace("spacing = 0.025", "spacing = -0.025")
@@ -494,7 +496,7 @@ def test_deck_error_on_two_ranks(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
-@needs_mpi
+@pytest.mark.mpi
 def test_failure_on_one_rank_stops_all(tmp_path):
     """A small body far too fast leaves every bound: only the rank that owns
     it sees it, every rank stops with exit 3 after writing the outputs."""
@@ -513,14 +515,14 @@ def test_failure_on_one_rank_stops_all(tmp_path):
     assert proc.stderr.count("numerical failure") == 1
 
 
-@needs_mpi
+@pytest.mark.mpi
 def test_interrupt_stops_all_ranks(tmp_path):
     deck = tomllib.loads(_sedov_deck(tmp_path).read_text())
     deck["time"]["end"] = 100.0
     path = tmp_path / "long.toml"
     path.write_text(tomli_w.dumps(deck))
     out = tmp_path / "out"
-    cmd = [MPIEXEC, "-n", "2", shutil.which("impactsph") or "impactsph", "run", str(path), "--out",
+    cmd = [_mpiexec(), "-n", "2", shutil.which("impactsph") or "impactsph", "run", str(path), "--out",
            str(out), "--quiet"]
     proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
