@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import signal
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,8 +24,7 @@ from runhelp import (
 )
 
 from impactsph.io import latest_checkpoint, load_run, read_checkpoint, read_stats, read_summary
-
-HAVE_AMR = (Path(__file__).resolve().parents[1] / "src/impactsph/neighbors/amr.py").exists()
+from impactsph.neighbors import amr  # noqa: F401  (the AMR resume case is always run: no silent drop)
 
 DECKS = {
     # 2D with two symmetry planes (mirror ghosts), output times and mid-run checkpoints
@@ -35,10 +33,7 @@ DECKS = {
     # 1D between two walls, equal-mass particles
     "sod": lambda search: sod_deck(end=0.2, times=(0.01, 0.02), checkpoint_every=0.006, search=search),
 }
-CASES = [("sedov", "uniform"), ("sod", "uniform")]
-if HAVE_AMR:
-    CASES.append(("sedov", "amr"))
-CASES.append(("sedov", "amr_loose"))
+CASES = [("sedov", "uniform"), ("sod", "uniform"), ("sedov", "amr"), ("sedov", "amr_loose")]
 
 
 def ok(proc):
