@@ -59,16 +59,30 @@ def slab_run(tmp_path_factory):
 
 
 def test_slab_front_runs_at_d_cj(slab_run):
-    _, run = slab_run
-    f = track_front(run.run_dir)
+    """The burn front (burn fraction 1/2) follows the lighting times, which are set at
+    D_CJ from the lit point, so its speed mostly restates the input.  The independent
+    check is the pressure peak, which the hydrodynamics carries: at every snapshot
+    after the start-up it trails the CJ position x_lit + D_CJ (t - t_lit) by a fixed
+    1.0-1.5 mm (measured 1.16-1.34 mm from 2 to 13.5 us, the spread being the 0.2 mm
+    particle spacing; about 3 h), so it runs at D_CJ: 1 % slower or faster would move
+    it by 0.9 mm at 13.5 us and out of the band."""
+    sim, run = slab_run
+    lit = sim.deck.bodies[0].detonation
+    x_lit, t_lit = float(lit.points[0][0]), float(lit.time)
+    f = track_front(run.run_dir, lit_at=x_lit)
     late = f["time"] > 2.0e-6  # after the start-up from the lit point
-    d_burn = fit_speed(f["time"][late], f["x_front"][late])
-    d_peak = fit_speed(f["time"][late], f["x_peak"][late])
-    # issue: within 2%; measured 6937 m/s (+0.1%) and 6934 m/s
-    assert abs(d_burn / D_CJ - 1.0) < 0.01, d_burn
+    t = f["time"][late]
+    x_cj = x_lit + D_CJ * (t - t_lit)
+    assert t.size >= 20 and t.max() > 13.0e-6
+    lag = x_cj - f["x_peak"][late]
+    assert np.all((lag > 1.0e-3) & (lag < 1.5e-3)), np.round(lag * 1e3, 3)
+    # speeds from line fits; issue: within 2%; measured 6937 m/s (+0.1%) and 6934 m/s
+    d_burn = fit_speed(t, f["x_front"][late])
+    d_peak = fit_speed(t, f["x_peak"][late])
     assert abs(d_peak / D_CJ - 1.0) < 0.01, d_peak
-    # the front is where the lighting times put it (no runaway ahead of the program)
-    assert np.all(np.abs(f["x_front"][late] - D_CJ * f["time"][late]) < 2.0e-3)
+    assert abs(d_burn / D_CJ - 1.0) < 0.01, d_burn
+    # the burn front is where the lighting times put it (no runaway ahead of the program)
+    assert np.all(np.abs(f["x_front"][late] - x_cj) < 2.0e-3)
 
 
 def test_slab_peak_pressure_approaches_p_cj(slab_run):
