@@ -491,15 +491,44 @@ def test_oblique_coarse(oblique_jc):
     # (20.6 deg), close to the shot line
     assert 10.0 < fwd["direction_angle_deg"] < 20.6 + 3.0
     assert 10.0 < fwd["velocity_direction_angle_deg"] < 20.6 + 3.0
-    assert 5.0 < fwd["half_angle_deg"] < 80.0
     assert back["particles"] > 10
     mc = rep["momentum_check"]
     # the cloud carries nearly all the momentum, but (at this resolution) more plate
     # mass than the plug in the projectile's shadow: its centre of mass is slower than
-    # v0 m_p / (m_p + m_plug) (production numbers: docs/impact_cases.md)
+    # v0 m_p / (m_p + m_plug) (production numbers: docs/impact_cases.md); how much
+    # slower is a regression figure (test_oblique_coarse_regression), not a target
     assert mc["cloud_momentum_fraction"] > 0.9
     assert mc["cloud_mass_over_projectile_plus_plug"] > 1.0
-    assert -0.15 < mc["relative_error"] < 0.0, mc
+    assert mc["relative_error"] < 0.0, mc
+
+
+# Regression bands around the values measured on the coarse JC oblique run to 2 us
+# (identical to every printed digit with 1 and 2 threads), not physics targets: the
+# cloud's centre of mass misses the plug model by ~11 % at this resolution and the 95 %
+# cone is wide because the coarse cloud is sparse (docs/impact_cases.md).  A band shows
+# any change of the figure; move the constant with a deliberate change of the physics.
+MEASURED_OBLIQUE_COARSE = {  # name: (measured at 2 us, half-width of the band)
+    "relative_error": (-0.1118, 0.005),  # cloud CoM vs v0 m_p / (m_p + m_plug)
+    "cloud_mass_over_projectile_plus_plug": (1.1003, 0.01),
+    "cloud_momentum_fraction": (0.9772, 0.005),
+    "direction_angle_deg": (18.80, 0.5),  # forward cone axis from the plate normal
+    "velocity_direction_angle_deg": (18.98, 0.5),
+    "half_angle_deg": (64.70, 1.0),  # forward cone, 95 % of the mass
+    "backward_cone_particles": (60, 6),
+}
+
+
+def test_oblique_coarse_regression(oblique_jc):
+    last = oblique_jc["snapshots"][-1]
+    mc = oblique_jc["momentum_check"]
+    got = {k: mc[k] for k in ("relative_error", "cloud_mass_over_projectile_plus_plug",
+                              "cloud_momentum_fraction")}
+    got |= {k: last["forward_cone"][k] for k in ("direction_angle_deg",
+                                                  "velocity_direction_angle_deg", "half_angle_deg")}
+    got["backward_cone_particles"] = last["backward_cone"]["particles"]
+    off = {k: v for k, v in got.items()
+           if abs(v - MEASURED_OBLIQUE_COARSE[k][0]) > MEASURED_OBLIQUE_COARSE[k][1]}
+    assert not off, {k: (v, MEASURED_OBLIQUE_COARSE[k]) for k, v in off.items()}
 
 
 def test_oblique_thin_plate_plug_model(tmp_path):
