@@ -34,6 +34,7 @@ from .io.checkpoint import (
 from .io.stats import StatsWriter
 from .io.summary import write_summary
 from .io.vtk import PVD_NAME, SNAPSHOT_DIR, PvdCollection, write_grid, write_vtu
+from .neighbors import row_length_histogram, row_length_summary
 from .state import State
 
 # The status words of summary.json (also exported by simulation.py).
@@ -44,8 +45,8 @@ INTERRUPTED = "interrupted"
 STATS_COLUMNS = [
     "step", "time", "dt", "particles", "kinetic_energy", "internal_energy", "total_energy",
     "momentum_x", "momentum_y", "momentum_z", "mass", "chemical_energy_released",
-    "candidates_per_particle", "neighbors_per_particle", "cells", "levels", "ghosts",
-    "neighbor_builds", "wall_seconds",
+    "candidates_per_particle", "neighbors_per_particle", "neighbors_p99", "neighbors_max",
+    "cells", "levels", "ghosts", "neighbor_builds", "wall_seconds",
 ]
 
 #: Seconds between two progress lines when stderr is not a terminal.
@@ -316,11 +317,16 @@ class RunDriver:
         write_checkpoint(checkpoint_path(self.out, s.step), s.arrays, self._checkpoint_attrs(s, wall))
         self.sim.solver.timing.io += _time.perf_counter() - t0
 
+    def neighbor_counts(self) -> dict:
+        """Mean, p99 and max list neighbors per particle (``neighbors.row_length_summary``)."""
+        return row_length_summary(row_length_histogram(self.sim.solver.nlist))
+
     def stats_row(self, s: State, dt: float, wall: float) -> dict:
         with np.errstate(all="ignore"):
             c = self.sim.conserved(s)
         nl = self.sim.solver.nlist
         n = max(s.n, 1)
+        counts = self.neighbor_counts()
         return {
             "step": s.step, "time": s.time, "dt": dt, "particles": s.n,
             "kinetic_energy": c["kinetic_energy"], "internal_energy": c["internal_energy"],
@@ -328,6 +334,7 @@ class RunDriver:
             "momentum_y": c["momentum"][1], "momentum_z": c["momentum"][2], "mass": c["mass"],
             "chemical_energy_released": c.get("chemical_energy_released", 0.0),
             "candidates_per_particle": nl.candidates / n, "neighbors_per_particle": nl.n_pairs_directed / n,
+            "neighbors_p99": counts["neighbors_p99"], "neighbors_max": counts["neighbors_max"],
             "cells": nl.cells, "levels": nl.levels, "ghosts": self.sim.solver.ghosts.n_ghost,
             "neighbor_builds": self.sim.solver.builds, "wall_seconds": wall,
         }
@@ -359,6 +366,7 @@ class RunDriver:
                 "method": sim.options.search,
                 "candidates_per_particle": nl.candidates / n if nl is not None else 0.0,
                 "neighbors_per_particle": nl.n_pairs_directed / n if nl is not None else 0.0,
+                **{k: v for k, v in self.neighbor_counts().items() if k != "neighbors_mean"},
                 "cells": nl.cells if nl is not None else 0,
                 "levels": nl.levels if nl is not None else 0,
                 "builds": sim.solver.builds,

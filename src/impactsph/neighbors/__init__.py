@@ -59,6 +59,27 @@ class NeighborList:
         return out
 
 
+def row_length_histogram(nl: NeighborList | None) -> np.ndarray:
+    """(K + 1,) int64: how many queried particles have k = 0..K list neighbors."""
+    if nl is None or nl.n_query == 0:
+        return np.zeros(1, np.int64)
+    return np.bincount(np.diff(nl.offsets)).astype(np.int64)
+
+
+def row_length_summary(hist: np.ndarray) -> dict:
+    """Mean, 99th percentile (nearest rank: the smallest k with at least 99 % of the
+    particles at k or fewer) and maximum of the neighbors per particle, from a
+    histogram of row lengths (summed over ranks under MPI, so equal to serial)."""
+    n = int(hist.sum())
+    if n == 0:
+        return {"neighbors_mean": 0.0, "neighbors_p99": 0, "neighbors_max": 0}
+    k = np.arange(hist.shape[0])
+    cum = np.cumsum(hist)
+    p99 = int(np.searchsorted(cum, 0.99 * n - 1e-9 * n))
+    return {"neighbors_mean": float(np.dot(k, hist)) / n, "neighbors_p99": p99,
+            "neighbors_max": int(k[hist > 0][-1])}
+
+
 def make_search(method: str, dim: int, **options):
     """Factory: ``method`` in {"amr", "amr_loose", "uniform", "brute"}."""
     if method == "brute":

@@ -22,6 +22,7 @@ import numpy as np
 
 from ..driver import RunDriver
 from ..io.summary import write_summary
+from ..neighbors import row_length_histogram, row_length_summary
 from ..state import State
 from .comm import allreduce_max_int, allreduce_sum, allreduce_sum_int
 from .io import collective, write_checkpoint_gathered, write_snapshot_pieces
@@ -178,6 +179,14 @@ class ParallelRunDriver(RunDriver):
         write_checkpoint_gathered(self.comm, checkpoint_path(self.out, s.step), s.arrays, attrs,
                                   self.sim.solver.partition)
         self.sim.solver.timing.io += _time.perf_counter() - t0
+
+    def neighbor_counts(self) -> dict:
+        """The serial driver's neighbor-count summary over all ranks (summed histograms)."""
+        local = row_length_histogram(self.sim.solver.nlist)
+        width = int(allreduce_max_int(self.comm, [local.shape[0]])[0])
+        padded = np.zeros(width, np.int64)
+        padded[: local.shape[0]] = local
+        return row_length_summary(allreduce_sum_int(self.comm, padded))
 
     def _global_list_stats(self, s: State) -> dict:
         solver = self.sim.solver
