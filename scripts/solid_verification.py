@@ -3,8 +3,8 @@
 (../shared/reference/VERIFICATION.md): run the full-resolution cases, measure, write
 the numbers as JSON and the pictures as PNG.
 
-    python scripts/solid_verification.py --out runs/solid_verification [--cases plate,precursor,...]
-                                         [--quick] [--threads N]
+    python scripts/solid_verification.py [--out runs/solid_verification] [--results FILE]
+                                         [--cases plate,precursor,...] [--quick] [--threads N]
 
 Cases (each a deck in examples/):
 
@@ -699,7 +699,8 @@ def _strip(r: dict) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", required=True, help="output directory (JSON + PNG)")
+    ap.add_argument("--out", default="runs/solid_verification",
+                    help="output directory (JSON + PNG; default: %(default)s)")
     ap.add_argument("--results", default=None,
                     help="JSON file of the results (default: OUT/results.json); the kept ones "
                          "are in docs/verification/")
