@@ -218,44 +218,58 @@ def test_cantilever_theory_and_mode_shape():
     assert np.all(np.diff(vy[np.argsort(x)][:: 10]) >= 0.0)
 
 
-def test_cantilever_period_coarse():
+# Regression bands around the measured period errors (against thin-plate theory), not
+# physics targets: the SPH plate is too soft at these resolutions (the known, documented
+# deficit: docs/verification_solids.md section 4).  Measured with 1 thread (the fixture
+# above; the coarse case gives the same to every digit with 2); the band, +-0.5
+# percentage points, shows any change of the figure.  Move a constant with a
+# deliberate change of the physics.
+MEASURED_CANTILEVER_COARSE_PERIOD_ERROR = 0.2044  # raw gradient, 5 particles through
+MEASURED_CANTILEVER_CORRECTED_GRADIENT_PERIOD_ERROR = 0.1306  # B^-1 L, 10 through
+MEASURED_CANTILEVER_CORRECTED_KERNEL_PERIOD_ERROR = 0.0668  # B^-1 grad W, V_f / 10, 10 through
+PERIOD_ERROR_BAND = 0.005
+
+
+def test_cantilever_period_coarse_regression():
     """Low-resolution twin (5 particles through the plate, half a period): the period
-    is measured, and at this resolution it is 20% longer than thin-plate theory (the
-    known, documented deficit: docs/verification_solids.md); the bound catches any
-    drift of that figure as well as a clamp that lets go."""
+    is measured, and at this resolution it is 20.4% longer than thin-plate theory; the
+    regression band catches any drift of that figure, the clamp check one that lets go."""
     r = sv.cantilever(sv.quick_cantilever(load_example("cantilever_plate_2d.toml")))
     assert r["clamp_max_speed"] == 0.0
-    assert 0.10 < r["period_error"] < 0.30, r["period"]
+    assert r["period_error"] == pytest.approx(MEASURED_CANTILEVER_COARSE_PERIOD_ERROR,
+                                              abs=PERIOD_ERROR_BAND), r["period"]
     assert r["period_from_first_zero_crossing"] == pytest.approx(r["period"], rel=0.03)
     assert 0.020 < r["tip_amplitude"] < 0.030
     assert abs(r["energy_relative_change"]) < 1e-4
 
 
-def test_cantilever_corrected_gradient_is_stiffer():
+def test_cantilever_corrected_gradient_period_regression():
     """10 particles through the plate, half a period, with the B^-1-corrected velocity
     gradient: +13.1% against thin-plate theory (raw gradient: +20.2%; measured in
-    docs/verification_solids.md section 4)."""
+    docs/verification_solids.md section 4), in the regression band."""
     deck = load_example("cantilever_plate_2d.toml")
     deck["time"]["end"] = 0.16
     deck["sph"]["corrected_velocity_gradient"] = True
     r = sv.cantilever(deck)
     assert r["clamp_max_speed"] == 0.0
-    assert 0.08 < r["period_error"] < 0.17, r["period"]
+    assert r["period_error"] == pytest.approx(MEASURED_CANTILEVER_CORRECTED_GRADIENT_PERIOD_ERROR,
+                                              abs=PERIOD_ERROR_BAND), r["period"]
     assert r["period_from_first_zero_crossing"] == pytest.approx(r["period"], rel=0.03)
     assert abs(r["energy_relative_change"]) < 1e-4
 
 
-def test_cantilever_corrected_kernel_linear_regime():
+def test_cantilever_corrected_kernel_linear_regime_regression():
     """10 particles through the plate, half a period, the corrected kernel gradient
     (B^-1 grad W in continuity, momentum, energy and L), the linear regime of the
     theory (V_f / 10) without artificial stress: +6.7% against thin-plate theory
-    (+2.5% at 20 particles; docs/verification_solids.md section 4), against +13.1% with
-    the corrected velocity gradient alone."""
+    (+2.5% at 20 particles; docs/verification_solids.md section 4), in the regression
+    band, against +13.1% with the corrected velocity gradient alone."""
     deck = sv.cantilever_variant(load_example("cantilever_plate_2d.toml"), end=0.16,
                                  corrected_kernel=True, amplitude=0.1, artificial_stress=0.0)
     r = sv.cantilever(deck)
     assert r["corrected_kernel_gradient"] and r["clamp_max_speed"] == 0.0
-    assert 0.04 < r["period_error"] < 0.09, r["period"]
+    assert r["period_error"] == pytest.approx(MEASURED_CANTILEVER_CORRECTED_KERNEL_PERIOD_ERROR,
+                                              abs=PERIOD_ERROR_BAND), r["period"]
     assert r["period_from_first_zero_crossing"] == pytest.approx(r["period"], rel=0.02)
     assert 0.0020 < r["tip_amplitude"] < 0.0030
     assert abs(r["energy_relative_change"]) < 1e-4
