@@ -126,7 +126,6 @@ def test_vtu_pads_2d_points(tmp_path):
 
 
 def test_vtu_roundtrip_vtk_reader(tmp_path):
-    pytest.importorskip("vtkmodules")
     from vtkmodules.util.numpy_support import vtk_to_numpy
     from vtkmodules.vtkIOXML import vtkXMLUnstructuredGridReader
 
@@ -165,7 +164,6 @@ def _write_two_piece_snapshot(tmp_path, n0=30, n1=17):
 
 
 def test_pvtu_two_pieces_vtk_reader(tmp_path):
-    pytest.importorskip("vtkmodules")
     from vtkmodules.util.numpy_support import vtk_to_numpy
     from vtkmodules.vtkIOXML import vtkXMLPUnstructuredGridReader
 
