@@ -521,6 +521,9 @@ class Sph(_Model):
     h_max_factor: Annotated[float, BeforeValidator(_real), _bound(">=", 1.0)] | None = None
     # extension: floor on the continuity density, as a factor of the reference density
     density_min_factor: Annotated[float, BeforeValidator(_real), _bound(">", 0.0), _bound("<", 1.0)] | None = None
+    # extension: floor on the continuity density at this factor of the number-density
+    # estimate m_i sum_j W_ij (0: off); see engine.Solver.step
+    number_density_floor: Annotated[float, BeforeValidator(_real), _bound(">=", 0.0), _bound("<", 1.0)] = 0.0
 
     @model_validator(mode="after")
     def _options_that_apply(self) -> "Sph":

@@ -27,6 +27,7 @@ from .physics.rates import (
     artificial_stress,
     compute_rates,
     kernel_gradient_correction,
+    number_density_floor,
     summation_density,
 )
 from .state import State
@@ -93,6 +94,7 @@ class SolverOptions:
     h_min_factor: float = 0.0  # variable h bounded to [min, max] x the reference h (deck options)
     h_max_factor: float = math.inf
     density_min_factor: float = 0.0  # continuity density floor, x the reference density (deck option)
+    number_density_floor: float = 0.0  # continuity density floor, x m_i sum_j W_ij (deck option)
 
     @property
     def kappa(self) -> float:
@@ -117,6 +119,7 @@ class SolverOptions:
             h_min_factor=0.0 if sph.h_min_factor is None else float(sph.h_min_factor),
             h_max_factor=math.inf if sph.h_max_factor is None else float(sph.h_max_factor),
             density_min_factor=0.0 if sph.density_min_factor is None else float(sph.density_min_factor),
+            number_density_floor=0.0 if sph.density == "summation" else float(sph.number_density_floor),
         )
 
 
@@ -232,6 +235,12 @@ class Solver:
             rho = np.empty(n)
             summation_density(n, ext["x"], ext["mass"], ext["h"], nl.offsets, nl.indices, opt.kernel, rho)
             fields["rho"] = rho
+        rho_floor = None
+        if opt.number_density_floor > 0.0:
+            ext = self._extend({"x": x, "h": h, "mass": state.mass})  # reused for the rates below
+            rho_floor = np.empty(n)
+            number_density_floor(n, ext["x"], ext["mass"], ext["h"], nl.offsets, nl.indices, opt.kernel,
+                                 opt.number_density_floor, rho_floor)
         p, c = self.equation_of_state(state.material, rho, fields["e"], fields["burn"], state.damage)
         S = fields["S"]
         use_as = self.use_astress and (self.has_strength or self._global_any(bool(np.any(p < 0.0))))
@@ -277,7 +286,7 @@ class Solver:
                 _zero_rows_where_failed(dS, state.damage)
         self.timing.physics += _time.perf_counter() - t0
         return {"drho": drho, "dv": dv, "de": de, "dS": dS, "vxsph": vx, "mu_max": mu, "p": p, "c": c,
-                "rho": rho}
+                "rho": rho, "rho_floor": rho_floor}
 
     # Hooks that the MPI solver (parallel/solver.py) turns into global decisions.
     def _rebuild_needed(self, state: State, x: np.ndarray, h: np.ndarray) -> bool:
@@ -386,6 +395,12 @@ class Solver:
             rho1 = old["rho"] + 0.5 * dt * (old["drho"] + rates["drho"])
             if floor:
                 apply_density_floor(rho1, self.density_floor(old))
+            if rates["rho_floor"] is not None:
+                # sph.number_density_floor: where the continuity density has fallen below
+                # that fraction of what the particles' spacing says (a rarefied blast core,
+                # products expanding into vacuum) it is raised to it; momentum and energy
+                # use the same rho, so both stay exactly conserved
+                apply_density_floor(rho1, rates["rho_floor"])
         S1 = old["S"] + 0.5 * dt * (old["dS"] + rates["dS"]) if self.has_strength else old["S"]
         if opt.variable_h:
             h1 = np.empty_like(old["h"])

@@ -614,17 +614,34 @@ def kernel_gradient_correction(n_real, x, mass, rho, h, offsets, indices, kernel
 @nb.njit(cache=True, parallel=True)
 def summation_density(n_real, x, mass, h, offsets, indices, kernel, out):
     """rho_i = sum_j m_j W(r_ij, h_ij) including the self term. out: (n_real,)."""
-    dim = x.shape[1]
     for i in nb.prange(n_real):
-        acc = mass[i] * kernel_w(kernel, 0.0, h[i], dim)
-        for kk in range(offsets[i], offsets[i + 1]):
-            j = indices[kk]
-            r2 = 0.0
-            for d in range(dim):
-                dx = x[i, d] - x[j, d]
-                r2 += dx * dx
-            acc += mass[j] * kernel_w(kernel, math.sqrt(r2), 0.5 * (h[i] + h[j]), dim)
-        out[i] = acc
+        out[i] = _kernel_sum(i, x, mass, h, offsets, indices, kernel, False)
+
+
+@nb.njit(cache=True, parallel=True)
+def number_density_floor(n_real, x, mass, h, offsets, indices, kernel, factor, out):
+    """out_i = factor m_i sum_j W(r_ij, h_ij), self term included [kg/m^3]: ``factor``
+    times the number-density estimate of the density (Hu & Adams 2006, J. Comput.
+    Phys. 213, eq. 8: rho_i = m_i sum_j W_ij), which needs no neighbour's density or
+    mass and so holds across density contrasts.  out: (n_real,)."""
+    for i in nb.prange(n_real):
+        out[i] = factor * mass[i] * _kernel_sum(i, x, mass, h, offsets, indices, kernel, True)
+
+
+@nb.njit(cache=True, inline="always")
+def _kernel_sum(i, x, mass, h, offsets, indices, kernel, count_only):
+    """sum_j w_j W(r_ij, h_ij) over i's list and i itself, w_j = m_j (or 1 with
+    count_only): the kernel sums of summation density and of the number density."""
+    dim = x.shape[1]
+    acc = (1.0 if count_only else mass[i]) * kernel_w(kernel, 0.0, h[i], dim)
+    for kk in range(offsets[i], offsets[i + 1]):
+        j = indices[kk]
+        r2 = 0.0
+        for d in range(dim):
+            dx = x[i, d] - x[j, d]
+            r2 += dx * dx
+        acc += (1.0 if count_only else mass[j]) * kernel_w(kernel, math.sqrt(r2), 0.5 * (h[i] + h[j]), dim)
+    return acc
 
 
 @nb.njit(cache=True, inline="always")

@@ -1,0 +1,101 @@
+"""sph.number_density_floor: the continuity density floored at a fraction of the
+number-density estimate m_i sum_j W_ij (engine.Solver.step, physics.rates)."""
+
+import numpy as np
+import pytest
+
+from impactsph import Simulation
+from impactsph.deck import DeckError, load_deck
+from impactsph.kernels import KERNEL_IDS
+from impactsph.neighbors import make_search
+from impactsph.physics.rates import number_density_floor, summation_density
+
+
+def _blast(floor: float, cells: int = 30, end: float = 0.03) -> dict:
+    """Quarter 2D blast (two symmetry planes) in a cold gas: E = 1 on the full plane."""
+    dx = 0.6 / 100
+    return {"title": "blast", "dimension": 2, "time": {"end": end},
+            "sph": {"artificial_stress": {"epsilon": 0.0, "n": 4}, "number_density_floor": floor},
+            "bodies": [{"name": "gas", "material": "ideal_gas_1.4", "spacing": dx, "pressure": 1e-6,
+                        "shape": {"type": "box", "min": [0, 0], "max": [cells * dx, cells * dx]}}],
+            "regions": [{"shape": {"type": "sphere", "center": [0, 0], "radius": 2.01 * dx},
+                         "total_energy": 0.25}],
+            "boundaries": [{"type": "symmetry", "axis": a, "position": 0.0} for a in "xy"]}
+
+
+def test_number_density_on_a_lattice_is_the_density():
+    """Inside a lattice m_i sum_j W_ij is the density (cubic spline, h = 1.3 dx: within 1 %);
+    with equal masses it equals the summation density to round-off."""
+    dx, rho0 = 0.01, 2.0
+    g = (np.arange(24) + 0.5) * dx
+    x = np.stack(np.meshgrid(g, g, indexing="ij"), axis=-1).reshape(-1, 2)
+    n = x.shape[0]
+    h = np.full(n, 1.3 * dx)
+    mass = np.full(n, rho0 * dx * dx)
+    nl = make_search("brute", 2).build(x, 2.0 * h)
+    kernel = KERNEL_IDS["cubic_spline"]
+    out = np.empty(n)
+    number_density_floor(n, x, mass, h, nl.offsets, nl.indices, kernel, 1.0, out)
+    summed = np.empty(n)
+    summation_density(n, x, mass, h, nl.offsets, nl.indices, kernel, summed)
+    inner = np.all((x > 4 * dx) & (x < 20 * dx), axis=1)
+    assert out[inner] == pytest.approx(rho0, rel=0.01)
+    assert np.allclose(out, summed, rtol=1e-13)
+    half = np.empty(n)
+    number_density_floor(n, x, mass, h, nl.offsets, nl.indices, kernel, 0.5, half)
+    assert np.allclose(half, 0.5 * out, rtol=1e-15)
+    corner = np.argmin(x.sum(axis=1))
+    assert out[corner] < 0.65 * rho0  # a corner sees a quarter of the kernel (measured 0.58)
+
+
+def test_blast_core_keeps_a_density_its_spacing_supports():
+    """Without the floor the core's continuity density collapses and its h runs away;
+    with it the core stays near its number density, neighbor counts stay near the
+    lattice value, and total energy is still conserved."""
+    runs = {}
+    for floor in (0.0, 0.5):
+        sim = Simulation.from_deck(_blast(floor), out_dir=None)
+        e0 = sim.conserved(sim.state)["total_energy"]
+        # unfloored, the time step collapses with the core (400 steps reach t = 0.018):
+        # 150 steps show the collapse (measured: rho_min 1.7e-6, h 765 spacings at t = 0.0057)
+        summary = sim.run(write_outputs=False, max_steps=150 if floor == 0.0 else None)
+        assert summary["status"] == "completed"
+        s = sim.state
+        if floor:
+            assert s.time == pytest.approx(0.03)
+        else:
+            assert s.step == 150
+        rows = np.diff(sim.solver.nlist.offsets)
+        runs[floor] = {"rho_min": s.rho.min(), "h_max": s.h.max() / (1.3 * 0.006),
+                       "nb_max": rows.max(), "de": sim.conserved(s)["total_energy"] / e0 - 1.0}
+    off, on = runs[0.0], runs[0.5]
+    assert off["rho_min"] < 1e-3 and off["h_max"] > 30  # the collapse the floor is for
+    # floored, to t = 0.03 (measured: rho_min 0.0117, h 9.2 reference h, 65 neighbors at most,
+    # energy -4.4e-5)
+    assert on["rho_min"] > 5e-3 and on["h_max"] < 15 and on["nb_max"] < 80
+    assert abs(on["de"]) < 1e-3
+
+
+def test_floor_leaves_a_solid_impact_bit_for_bit():
+    """A plate impact (Johnson-Cook Al, 800 m/s, through release and into tension) never
+    drops below half its number density: the floored run is the unfloored run bit for bit."""
+    deck = {"title": "plate", "dimension": 1, "time": {"end": 0.6e-6},
+            "bodies": [{"name": "flyer", "material": "Al2024-T351", "spacing": 4e-5, "velocity": [800.0],
+                        "shape": {"type": "box", "min": [-1e-3], "max": [0.0]}},
+                       {"name": "target", "material": "Al2024-T351", "spacing": 4e-5,
+                        "shape": {"type": "box", "min": [0.0], "max": [2e-3]}}]}
+    states = []
+    for floor in (0.0, 0.5):
+        deck["sph"] = {"number_density_floor": floor}
+        sim = Simulation.from_deck(deck, out_dir=None)
+        sim.run(write_outputs=False)
+        states.append(sim.state)
+    for key in ("x", "v", "rho", "e", "S", "h"):
+        assert np.array_equal(states[0].arrays[key], states[1].arrays[key]), key
+
+
+@pytest.mark.parametrize("value, message", [(1.0, "must be < 1"), (-0.1, "must be >= 0")])
+def test_bad_floor_named(value, message):
+    deck = _blast(value)
+    with pytest.raises(DeckError, match=f"sph.number_density_floor: {message}"):
+        load_deck(deck)
