@@ -2,12 +2,24 @@
 Sod shock tube (exact Riemann solver), 2D Sedov blast (similarity shock
 radius), 2D Noh implosion (post-shock density 16, shock at t/3)."""
 
+import importlib.util
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from conftest import load_example
 from riemann import sample
 
 from impactsph import Simulation
+
+# the Sedov and Noh decks are those of scripts/gas_verification.py, which prints the
+# README's figures: one definition for the figure and its test
+_spec = importlib.util.spec_from_file_location(
+    "gas_verification", Path(__file__).resolve().parents[1] / "scripts" / "gas_verification.py")
+gv = importlib.util.module_from_spec(_spec)
+sys.modules["gas_verification"] = gv
+_spec.loader.exec_module(gv)
 
 SOD_LEFT = (1.0, 0.0, 1.0)
 SOD_RIGHT = (0.125, 0.0, 0.1)
@@ -47,10 +59,7 @@ def _radial_profile(sim):
 
 
 def test_sedov_2d_shock_radius(tmp_path):
-    deck = load_example("sedov_2d.toml")
-    deck["bodies"][0]["spacing"] = 0.0125
-    deck["regions"][0]["shape"]["radius"] = 0.03
-    sim = Simulation.from_deck(deck, out_dir=tmp_path / "sedov")
+    sim = Simulation.from_deck(gv.sedov_deck(), out_dir=tmp_path / "sedov")
     summary = sim.run(write_outputs=False)
     r, rho = _radial_profile(sim)
     # shock position: radius of the density peak, averaged over the top particles
@@ -61,13 +70,7 @@ def test_sedov_2d_shock_radius(tmp_path):
 
 
 def test_noh_2d(tmp_path):
-    deck = load_example("noh_2d.toml")
-    deck["bodies"][0]["spacing"] = 0.0125
-    deck["bodies"][0]["shape"]["radius"] = 0.6
-    deck["regions"][0]["shape"]["radius"] = 0.6
-    deck["time"]["end"] = 0.45
-    deck["output"]["times"] = [0.45]
-    sim = Simulation.from_deck(deck, out_dir=tmp_path / "noh")
+    sim = Simulation.from_deck(gv.noh_deck(), out_dir=tmp_path / "noh")
     sim.run(write_outputs=False)
     t = sim.state.time
     r, rho = _radial_profile(sim)
