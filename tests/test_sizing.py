@@ -117,3 +117,15 @@ def test_a_thin_diagonal_body_builds_in_bounded_memory():
     expected = np.pi * 0.01**2 * 1.0 / dx**3
     assert pts.shape[0] == pytest.approx(expected, rel=0.05)
     assert peak < 400e6  # bytes; chunks of 2^21 points
+
+
+def test_a_kernel_far_too_wide_names_h_over_dx():
+    """The neighbor lists grow like (h_over_dx / 1.3)^dim: at 40 the coarse sphere-plate
+    deck (3,834 particles) would need ~80 GiB of lists; the key named is sph.h_over_dx."""
+    deck = _example("sphere_plate_coarse.toml", 3.86e-4)
+    deck.setdefault("sph", {})["h_over_dx"] = 40.0
+    with pytest.raises(DeckError, match=r"sph\.h_over_dx: 40 gives about 2\.8\de\+06 neighbors per "
+                                        r"particle \(about 98 at 1\.3\)"):
+        build_state(load_deck(deck))
+    deck["sph"]["h_over_dx"] = 2.0  # wider than usual but fits: builds
+    assert build_state(load_deck(deck))[0].n > 3000

@@ -25,7 +25,11 @@ import numpy as np
 
 from .shapes import contains, lattice_axes
 
-BYTES_PER_PARTICLE = {1: 2.6 * 1024, 2: 1.7 * 1024, 3: 2.2 * 1024}  # [B], see above
+BYTES_PER_PARTICLE = {1: 2.6 * 1024, 2: 1.7 * 1024, 3: 2.2 * 1024}  # [B] at h = 1.3 dx, see above
+# the neighbor-list part of it: lattice neighbors within (1 + skin) 2 h at h = 1.3 dx
+# (about 6 / 26 / 98 in 1D / 2D / 3D) at 8 B each (the int32 index, the row scratch);
+# it grows like (h_over_dx / 1.3)^dim
+LIST_BYTES_AT_1_3 = {1: 6 * 8.0, 2: 26 * 8.0, 3: 98 * 8.0}
 BASE_BYTES = 0.3e9  # interpreter, numpy, numba and its compiled kernels [B]
 MEMORY_LIMIT_ENV = "IMPACTSPH_MEMORY_LIMIT"  # bytes a run may use (default: the machine's)
 EXACT_COUNT_MAX = 2_000_000  # lattices up to this many box points are counted, not sampled
@@ -50,9 +54,14 @@ def machine_memory_bytes() -> float:
     return total
 
 
-def run_memory_bytes(n_particles: float, dim: int) -> float:
+def bytes_per_particle(dim: int, h_over_dx: float = 1.3) -> float:
+    """Estimated peak memory per particle [B] at the initial h / spacing."""
+    return BYTES_PER_PARTICLE[dim] + LIST_BYTES_AT_1_3[dim] * ((h_over_dx / 1.3) ** dim - 1.0)
+
+
+def run_memory_bytes(n_particles: float, dim: int, h_over_dx: float = 1.3) -> float:
     """Estimated peak memory [B] of a run of ``n_particles`` in ``dim`` D."""
-    return BASE_BYTES + float(n_particles) * BYTES_PER_PARTICLE[dim]
+    return BASE_BYTES + float(n_particles) * bytes_per_particle(dim, h_over_dx)
 
 
 def _kept(points: np.ndarray, planes) -> np.ndarray:
@@ -99,6 +108,10 @@ def _fmt_bytes(b: float) -> str:
     return f"{b / 1024:.3g} KiB"
 
 
+def _limit_source() -> str:
+    return f"${MEMORY_LIMIT_ENV}" if os.environ.get(MEMORY_LIMIT_ENV) else "this machine"
+
+
 def check_deck_fits(deck, planes, body_origins) -> list[float]:
     """Raise ``DeckError`` naming the costliest body's ``spacing`` when the
     run's estimated memory exceeds ``machine_memory_bytes()``; return the
@@ -111,18 +124,25 @@ def check_deck_fits(deck, planes, body_origins) -> list[float]:
     counts = [estimate_lattice_count(body.shape, dim, float(body.spacing), origin, planes)
               for body, origin in zip(deck.bodies, body_origins)]
     total = sum(counts)
-    need = run_memory_bytes(total, dim)
+    h_over_dx = float(deck.sph.h_over_dx)
+    need = run_memory_bytes(total, dim, h_over_dx)
     limit = machine_memory_bytes()
+    if not need <= limit and bytes_per_particle(dim, h_over_dx) > 2.0 * BYTES_PER_PARTICLE[dim]:
+        lattice = LIST_BYTES_AT_1_3[dim] / 8.0
+        raise DeckError(
+            None, "sph.h_over_dx",
+            f"{h_over_dx:g} gives about {lattice * (h_over_dx / 1.3) ** dim:.3g} neighbors per particle "
+            f"(about {lattice:.0f} at 1.3), which for the run's {total:.3g} particles would need about "
+            f"{_fmt_bytes(need)} of memory; {_limit_source()} has {_fmt_bytes(limit)}")
     if not need <= limit:
         ib = int(np.argmax(counts))
         body = deck.bodies[ib]
         others = f", {total:.3g} in the run" if len(counts) > 1 else ""
-        src = f"${MEMORY_LIMIT_ENV}" if os.environ.get(MEMORY_LIMIT_ENV) else "this machine"
         raise DeckError(
             None, f"bodies[{ib}].spacing",
             f"{float(body.spacing):g} m gives about {counts[ib]:.3g} particles in body "
             f"{body.name!r}{others}, which would need about {_fmt_bytes(need)} of memory; "
-            f"{src} has {_fmt_bytes(limit)} (at most about "
-            f"{max(limit - BASE_BYTES, 0.0) / BYTES_PER_PARTICLE[dim]:.3g} particles in {dim}D): "
-            "use a coarser spacing")
+            f"{_limit_source()} has {_fmt_bytes(limit)} (at most about "
+            f"{max(limit - BASE_BYTES, 0.0) / bytes_per_particle(dim, h_over_dx):.3g} particles in {dim}D"
+            f"{'' if h_over_dx <= 1.3 else f' at sph.h_over_dx = {h_over_dx:g}'}): use a coarser spacing")
     return counts
