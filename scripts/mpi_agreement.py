@@ -51,10 +51,12 @@ def sedov_deck() -> dict:
     return deck
 
 
-def solid_deck() -> dict:
+def solid_deck(search: str = "uniform", corrected_kernel: bool = False) -> dict:
+    """An Al 2024 block (Johnson-Cook, artificial stress) hitting a rigid wall
+    (tests/test_mpi.py takes it from here)."""
     return {
         "title": "block on a wall", "dimension": 2, "time": {"end": 2.0e-6},
-        "sph": {"neighbor_search": "uniform", "corrected_kernel_gradient": False},
+        "sph": {"neighbor_search": search, "corrected_kernel_gradient": corrected_kernel},
         "output": {"every": 1.0e-6},
         "bodies": [{"name": "block", "material": "Al2024-T351",
                     "shape": {"type": "box", "min": [0.0, 0.0], "max": [0.01, 0.006]},

@@ -8,6 +8,7 @@ or mpiexec fails them (it does not skip them).  They carry the ``mpi`` marker, s
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import shutil
@@ -365,17 +366,13 @@ def _serial_and_two_ranks(deck: Path, tmp: Path, steps: int = 40) -> tuple[dict,
 
 
 def _solid_deck(tmp: Path, corrected_kernel: bool = False, search: str = "uniform") -> Path:
-    """An Al 2024 block (Johnson-Cook, artificial stress) hitting a rigid wall."""
-    deck = {
-        "title": "block on a wall", "dimension": 2, "time": {"end": 2.0e-6},
-        "sph": {"neighbor_search": search, "corrected_kernel_gradient": corrected_kernel},
-        "output": {"every": 1.0e-6},
-        "bodies": [{"name": "block", "material": "Al2024-T351",
-                    "shape": {"type": "box", "min": [0.0, 0.0], "max": [0.01, 0.006]},
-                    "spacing": 2.5e-4, "velocity": [-300.0, 50.0]}],
-        "boundaries": [{"type": "wall", "axis": "x", "position": 0.0},
-                       {"type": "symmetry", "axis": "y", "position": 0.0}],
-    }
+    """An Al 2024 block (Johnson-Cook, artificial stress) hitting a rigid wall: the deck of
+    scripts/mpi_agreement.py, which prints the README's figure."""
+    spec = importlib.util.spec_from_file_location(
+        "mpi_agreement", Path(__file__).resolve().parents[1] / "scripts" / "mpi_agreement.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    deck = script.solid_deck(search=search, corrected_kernel=corrected_kernel)
     path = tmp / "block.toml"
     path.write_text(tomli_w.dumps(deck))
     return path
