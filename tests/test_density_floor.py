@@ -99,3 +99,10 @@ def test_bad_floor_named(value, message):
     deck = _blast(value)
     with pytest.raises(DeckError, match=f"sph.number_density_floor: {message}"):
         load_deck(deck)
+
+
+def test_floor_with_summation_density_is_refused():
+    deck = _blast(0.5)
+    deck["sph"]["density"] = "summation"
+    with pytest.raises(DeckError, match="sph.number_density_floor: applies to continuity density only"):
+        load_deck(deck)

@@ -530,6 +530,9 @@ class Sph(_Model):
         if self.density_min_factor is not None and self.density == "summation":
             raise _fail("applies to continuity density only (density = \"summation\" here)",
                         "density_min_factor")
+        if self.number_density_floor > 0.0 and self.density == "summation":
+            raise _fail("applies to continuity density only (density = \"summation\" here)",
+                        "number_density_floor")
         if not self.variable_h:
             for key in ("h_min_factor", "h_max_factor"):
                 if getattr(self, key) is not None:
