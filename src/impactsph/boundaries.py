@@ -48,6 +48,16 @@ def planes_from_deck(boundaries) -> list[Plane]:
     return out
 
 
+def kept_by_symmetry(points: np.ndarray, planes) -> np.ndarray:
+    """Mask (N,) of points (N, dim) [m] on the kept side of every symmetry plane
+    of ``planes`` (walls are ignored)."""
+    mask = np.ones(points.shape[0], dtype=bool)
+    for plane in planes:
+        if plane.kind == "symmetry":
+            mask &= plane.kept(points)
+    return mask
+
+
 class GhostSet:
     """Mirror particles for a list of planes.
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .boundaries import Plane, planes_from_deck
+from .boundaries import Plane, kept_by_symmetry, planes_from_deck
 from .deck import DeckError
 from .eos import eos_pressure
 from .eos.jwl import lighting_times
@@ -80,18 +80,12 @@ def build_state(deck) -> tuple[State, MaterialTable, list[Plane], list[str]]:
     origins = [_lattice_origin(body.shape, dim, symmetry) for body in deck.bodies]
     check_deck_fits(deck, symmetry, origins)  # before any lattice is built
 
-    def kept_by_symmetry(pts):
-        mask = np.ones(pts.shape[0], dtype=bool)
-        for plane in symmetry:
-            mask &= plane.kept(pts)
-        return mask
-
     parts = []
     next_id = 0
     for ib, body in enumerate(deck.bodies):
         key = f"bodies[{ib}]"
         dx = float(body.spacing)
-        pts = lattice_points(body.shape, dim, dx, origins[ib], keep=kept_by_symmetry)
+        pts = lattice_points(body.shape, dim, dx, origins[ib], keep=lambda pts: kept_by_symmetry(pts, symmetry))
         for k, plane in enumerate(planes):
             if plane.kind != "symmetry" and not np.all(plane.kept(pts)):
                 raise DeckError(None, f"{key}.shape", f"reaches through the wall boundaries[{k}]")

@@ -23,6 +23,7 @@ import os
 
 import numpy as np
 
+from .boundaries import kept_by_symmetry
 from .shapes import contains, lattice_axes
 
 BYTES_PER_PARTICLE = {1: 2.6 * 1024, 2: 1.7 * 1024, 3: 2.2 * 1024}  # [B] at h = 1.3 dx, see above
@@ -64,14 +65,6 @@ def run_memory_bytes(n_particles: float, dim: int, h_over_dx: float = 1.3) -> fl
     return BASE_BYTES + float(n_particles) * bytes_per_particle(dim, h_over_dx)
 
 
-def _kept(points: np.ndarray, planes) -> np.ndarray:
-    mask = np.ones(points.shape[0], dtype=bool)
-    for plane in planes:
-        if plane.kind == "symmetry":
-            mask &= plane.kept(points)
-    return mask
-
-
 def estimate_lattice_count(shape, dim: int, spacing: float, origin: np.ndarray,
                            planes=()) -> float:
     """Estimated number of lattice points (``shapes.lattice_points``) inside
@@ -88,14 +81,14 @@ def estimate_lattice_count(shape, dim: int, spacing: float, origin: np.ndarray,
     if box_count <= EXACT_COUNT_MAX:
         coords = [origin[d] + (np.arange(k0, k1) + 0.5) * spacing for d, (k0, k1) in enumerate(axes)]
         pts = np.stack([g.ravel() for g in np.meshgrid(*coords, indexing="ij")], axis=1)
-        return float(np.count_nonzero(contains(shape, pts) & _kept(pts, planes)))
+        return float(np.count_nonzero(contains(shape, pts) & kept_by_symmetry(pts, planes)))
     # stratified sample: the centres of m^dim equal sub-boxes of the lattice's box
     lo = np.array([origin[d] + k0 * spacing for d, (k0, _) in enumerate(axes)])
     hi = np.array([origin[d] + k1 * spacing for d, (_, k1) in enumerate(axes)])
     m = [min(SAMPLE_PER_AXIS[dim], s) for s in sizes]
     coords = [lo[d] + (np.arange(m[d]) + 0.5) * (hi[d] - lo[d]) / m[d] for d in range(dim)]
     pts = np.stack([g.ravel() for g in np.meshgrid(*coords, indexing="ij")], axis=1)
-    inside = np.count_nonzero(contains(shape, pts) & _kept(pts, planes))
+    inside = np.count_nonzero(contains(shape, pts) & kept_by_symmetry(pts, planes))
     return box_count * inside / pts.shape[0]
 
 
