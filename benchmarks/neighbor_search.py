@@ -16,7 +16,8 @@ support vary by a factor S:
 * ``loguniform``: uniform density, r log-uniform over [r/sqrt(S), r sqrt(S)]
   (unphysical: large-r particles get S^(3/2) times more neighbours).
 
-Methods: ``amr`` (the paper's grid), ``amr_loose`` (the loose 2^d tree:
+Methods: ``auto`` (the default: AMR grid or loose tree, chosen on the grid's
+C/P; timed as the mean over 16 builds after the deciding one), ``amr`` (the paper's grid), ``amr_loose`` (the loose 2^d tree:
 each particle at the level of its own support), ``uniform``, ``ckdtree``.
 One JSON object per line per method: method, n, dim, h_spread, layout,
 build_seconds (grid / tree), query_seconds (all pairs found), total_seconds,
@@ -45,12 +46,14 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "src"))
 
 from impactsph.neighbors.amr import AMRGridSearch  # noqa: E402
+from impactsph.neighbors.auto import AutoSearch  # noqa: E402
 from impactsph.neighbors.loose import LooseTreeSearch  # noqa: E402
 from impactsph.neighbors.uniform import UniformGridSearch, bin_particles, grid_geometry  # noqa: E402
 
 BALL = {1: 2.0, 2: math.pi, 3: 4.0 / 3.0 * math.pi}
 UNIFORM_MAX_CANDIDATES = 1.5e10
 CKDTREE_MAX_PAIRS = 3e8
+AUTO_BUILDS = 16
 
 
 def make_points(n: int, dim: int, spread: float, layout: str, seed: int):
@@ -181,6 +184,35 @@ def run_amr_loose(x, r, args, base):
                 tree_nodes=nl.extra["tree_nodes"])
 
 
+def run_auto(x, r, args, base):
+    """The default (neighbors.auto): the first build decides between the AMR grid and the
+    loose tree; the time is the mean per build over the next AUTO_BUILDS builds (the
+    method's rebuilds, its probes of the AMR grid and the row sort included)."""
+    dim = x.shape[1]
+    n = x.shape[0]
+    warm = AutoSearch(dim, alpha=args.alpha)
+    m = min(n, 2000)
+    warm.amr.warmup()
+    warm.build(x[:m], r[:m])
+    warm.loose.build(x[:m], r[:m])
+    search = AutoSearch(dim, alpha=args.alpha)
+    t0 = time.perf_counter()
+    first = search.build(x, r)
+    first_seconds = time.perf_counter() - t0
+    methods = []
+    t0 = time.perf_counter()
+    for _ in range(AUTO_BUILDS):
+        nl = search.update(x, r)
+        methods.append(nl.extra["auto_method"])
+    dt = (time.perf_counter() - t0) / AUTO_BUILDS
+    return dict(base, method="auto", total_seconds=dt, update_seconds=dt,
+                first_build_seconds=first_seconds, chosen=search.active,
+                builds_by_method={k: methods.count(k) for k in sorted(set(methods))},
+                pairs=nl.n_pairs_directed // 2, candidates_per_particle=nl.candidates / n,
+                first_candidates_per_particle=first.candidates / n,
+                neighbors_per_particle=nl.n_pairs_directed / n, cells=nl.cells, levels=nl.levels)
+
+
 def run_uniform(x, r, args, base):
     dim = x.shape[1]
     n = x.shape[0]
@@ -230,7 +262,7 @@ def main(argv=None):
     p.add_argument("--h-spread", type=float, default=1.0)
     p.add_argument("--layout", default="gradient", choices=["gradient", "clustered", "loguniform"])
     p.add_argument("--method", default="all",
-                   choices=["amr", "amr_loose", "uniform", "ckdtree", "all"])
+                   help="all, or a comma list of auto, amr, amr_loose, uniform, ckdtree")
     p.add_argument("--repeat", type=int, default=2)
     p.add_argument("--alpha", type=float, default=1.5)
     p.add_argument("--seed", type=int, default=0)
@@ -244,9 +276,13 @@ def main(argv=None):
     base = {"benchmark": "neighbor_search", "n": n, "dim": args.dim, "h_spread": args.h_spread,
             "layout": args.layout if args.h_spread > 1 else "uniform_h",
             "threads": nb.get_num_threads()}
-    methods = ["amr", "amr_loose", "uniform", "ckdtree"] if args.method == "all" else [args.method]
-    runners = {"amr": run_amr, "amr_loose": run_amr_loose, "uniform": run_uniform,
+    methods = (["auto", "amr", "amr_loose", "uniform", "ckdtree"] if args.method == "all"
+               else args.method.split(","))
+    runners = {"auto": run_auto, "amr": run_amr, "amr_loose": run_amr_loose, "uniform": run_uniform,
                "ckdtree": run_ckdtree}
+    bad = [m for m in methods if m not in runners]
+    if bad:
+        p.error(f"--method: unknown {bad} (known: all, {', '.join(runners)})")
     for m in methods:
         rec = runners[m](x, r, args, base)
         print(json.dumps({k: (round(v, 5) if isinstance(v, float) else v) for k, v in rec.items()}),

@@ -235,7 +235,7 @@ class _CallCounter:
     """Counts the calls of the engine module's neighbor-sum kernels (as the engine
     binds them) until stop(), which puts the originals back."""
 
-    NAMES = ("compute_rates", "summation_density", "kernel_gradient_correction", "number_density_floor")
+    NAMES = ("compute_rates", "summation_density", "kernel_gradient_correction")
 
     def __init__(self):
         from impactsph import engine

@@ -47,8 +47,7 @@ def test_step_throughput_json_line(case, dim, density, corrected):
     summation = density == "summation"
     assert out["neighbor_sums_per_step"] == {"compute_rates": 1.0,
                                              "summation_density": 1.0 if summation else 0.0,
-                                             "kernel_gradient_correction": 1.0 if corrected else 0.0,
-                                             "number_density_floor": 0.0}
+                                             "kernel_gradient_correction": 1.0 if corrected else 0.0}
     assert out["rate_evaluations_per_step"] == 1 + summation + corrected
     assert out["corrected_kernel_gradient"] is corrected
     # pairs inside the support, r < 2 h = 2.6 dx: pi 2.6^2 = 21 (2D), 4/3 pi 2.6^3 = 74 (3D)

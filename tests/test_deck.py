@@ -125,7 +125,7 @@ def test_defaults_filled():
     assert deck.time.cfl == 0.3 and deck.time.dt_min == 1e-15
     sph = deck.sph
     assert (sph.kernel, sph.h_over_dx, sph.variable_h) == ("cubic_spline", 1.3, True)
-    assert (sph.density, sph.neighbor_search, sph.xsph) == ("continuity", "amr", 0.0)
+    assert (sph.density, sph.neighbor_search, sph.xsph) == ("continuity", "auto", 0.0)
     assert (sph.viscosity.alpha, sph.viscosity.beta) == (1.0, 2.0)
     assert (sph.artificial_stress.epsilon, sph.artificial_stress.n) == (0.3, 4)
     assert (sph.neighbor_skin, sph.amr_alpha) == (0.1, 1.5)
@@ -366,7 +366,7 @@ def test_describe_deck():
         "symmetry x = 0",
         "8.1e-06",
         "cubic_spline",
-        "amr",
+        "neighbor search auto",
         "2000 particles",
     ):
         assert word in text, word

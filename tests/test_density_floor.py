@@ -35,17 +35,82 @@ def test_number_density_on_a_lattice_is_the_density():
     nl = make_search("brute", 2).build(x, 2.0 * h)
     kernel = KERNEL_IDS["cubic_spline"]
     out = np.empty(n)
-    number_density_floor(n, x, mass, h, nl.offsets, nl.indices, kernel, 1.0, out)
+    one = np.zeros(n, np.int64)  # every particle of material 0
+    number_density_floor(n, x, mass, h, nl.offsets, nl.indices, kernel, one, np.array([1.0]), out)
     summed = np.empty(n)
     summation_density(n, x, mass, h, nl.offsets, nl.indices, kernel, summed)
     inner = np.all((x > 4 * dx) & (x < 20 * dx), axis=1)
     assert out[inner] == pytest.approx(rho0, rel=0.01)
     assert np.allclose(out, summed, rtol=1e-13)
     half = np.empty(n)
-    number_density_floor(n, x, mass, h, nl.offsets, nl.indices, kernel, 0.5, half)
+    number_density_floor(n, x, mass, h, nl.offsets, nl.indices, kernel, one, np.array([0.5]), half)
     assert np.allclose(half, 0.5 * out, rtol=1e-15)
+    # a material without the floor is skipped (0), the other keeps its factor
+    mixed = np.empty(n)
+    mat = (np.arange(n) % 2).astype(np.int64)
+    number_density_floor(n, x, mass, h, nl.offsets, nl.indices, kernel, mat, np.array([0.0, 0.5]), mixed)
+    assert np.array_equal(mixed[mat == 0], np.zeros((mat == 0).sum()))
+    assert np.array_equal(mixed[mat == 1], half[mat == 1])
     corner = np.argmin(x.sum(axis=1))
     assert out[corner] < 0.65 * rho0  # a corner sees a quarter of the kernel (measured 0.58)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_fused_sum_of_the_rate_pass_equals_the_oracle(dim):
+    """The engine takes the floor's sum sum_j W_ij + W(0, h_i) from the rate pass
+    (compute_rates(..., wsum)); it equals the separate kernel (the oracle) on a
+    jittered lattice with spread h, and the rates themselves do not change."""
+    from impactsph.physics.rates import compute_rates
+
+    rng = np.random.default_rng(dim)
+    side = {1: 60, 2: 20, 3: 9}[dim]
+    dx = 1.0 / side
+    g = np.stack(np.meshgrid(*[np.arange(side) * dx] * dim, indexing="ij"), -1).reshape(-1, dim)
+    x = g + 0.2 * dx * rng.standard_normal(g.shape)
+    n = x.shape[0]
+    h = 1.3 * dx * rng.uniform(0.8, 1.25, n)
+    mass = np.full(n, dx**dim)
+    rho = rng.uniform(0.8, 1.2, n)
+    v = rng.standard_normal((n, dim))
+    p = rng.uniform(0.5, 1.5, n)
+    c = np.ones(n)
+    S = np.zeros((n, 6))
+    nl = make_search("brute", dim).build(x, 2.0 * 1.1 * h)  # a Verlet skin: pairs beyond the support
+    kernel = KERNEL_IDS["cubic_spline"]
+    outs = []
+    for wsum in (None, np.empty(n)):
+        o = [np.empty(n), np.empty((n, dim)), np.empty(n), np.empty((n, 3, 3)), np.empty((n, dim)),
+             np.empty(n)]
+        compute_rates(n, x, v, mass, rho, p, c, h, S, S, np.full(n, dx), nl.offsets, nl.indices, kernel,
+                      1.0, 2.0, 4.0, 0.0, False, False, S, False, *o, wsum)
+        outs.append((o, wsum))
+    for a, b in zip(outs[0][0], outs[1][0]):
+        assert np.array_equal(a, b)
+    ref = np.empty(n)
+    number_density_floor(n, x, mass, h, nl.offsets, nl.indices, kernel, np.zeros(n, np.int64),
+                         np.array([1.0]), ref)
+    assert np.allclose(mass * outs[1][1], ref, rtol=1e-12, atol=0.0)
+
+
+def test_default_floor_is_on_for_ideal_gases_only():
+    from impactsph.engine import DEFAULT_NUMBER_DENSITY_FLOOR
+
+    gas = _blast(0.0)
+    del gas["sph"]["number_density_floor"]
+    sim = Simulation.from_deck(gas, out_dir=None)
+    assert sim.solver.floor_factor.tolist() == [DEFAULT_NUMBER_DENSITY_FLOOR] == [0.5]
+    assert sim.solver.has_number_density_floor
+    solid = {"title": "plate", "dimension": 1, "time": {"end": 1e-7},
+             "bodies": [{"name": "a", "material": "Al2024-T351", "spacing": 4e-5,
+                         "shape": {"type": "box", "min": [0.0], "max": [1e-3]}},
+                        {"name": "b", "material": "ideal_gas_1.4", "spacing": 4e-5, "pressure": 1e5,
+                         "shape": {"type": "box", "min": [1e-3], "max": [2e-3]}}]}
+    sim = Simulation.from_deck(solid, out_dir=None)
+    names = list(sim.material_names)
+    want = {"Al2024-T351": 0.0, "ideal_gas_1.4": 0.5}
+    assert {m: float(sim.solver.floor_factor[k]) for k, m in enumerate(names)} == want
+    solid["sph"] = {"number_density_floor": 0.0}
+    assert not Simulation.from_deck(solid, out_dir=None).solver.has_number_density_floor
 
 
 def test_blast_core_keeps_a_density_its_spacing_supports():

@@ -33,7 +33,8 @@ DECKS = {
     # 1D between two walls, equal-mass particles
     "sod": lambda search: sod_deck(end=0.2, times=(0.01, 0.02), checkpoint_every=0.006, search=search),
 }
-CASES = [("sedov", "uniform"), ("sod", "uniform"), ("sedov", "amr"), ("sedov", "amr_loose")]
+CASES = [("sedov", "uniform"), ("sod", "uniform"), ("sedov", "amr"), ("sedov", "amr_loose"),
+         ("sedov", "auto")]
 
 
 def ok(proc):
@@ -79,6 +80,27 @@ def test_resume_is_bit_identical(tmp_path, case, search):
     for t in DECKS[case](search)["output"]["times"]:
         if t <= sum_a["time"]:
             assert a.times.count(t) == 1 and b.times.count(t) == 1
+
+
+def test_resume_while_the_default_search_is_on_the_loose_tree(tmp_path):
+    """A continuity-density blast without the density floor: the default search leaves the AMR grid near build
+    60 and probes it again on the way; stopped on the loose tree and resumed, the run
+    ends bit for bit where the straight run ends (the choice travels in the checkpoint)."""
+    d = sedov_deck(cells=32, end=0.05, times=(0.005,), search="auto")
+    d["sph"]["density"] = "continuity"
+    d["sph"]["number_density_floor"] = 0.0  # the unfloored core: its h runs away
+    deck = write_deck(tmp_path, "blast", d)
+    straight, first = tmp_path / "straight", tmp_path / "resumed"
+    ok(run_cli("run", deck, "--out", straight, "--max-steps", 160, "--quiet"))
+    ok(run_cli("run", deck, "--out", first, "--max-steps", 110, "--quiet"))
+    state = read_checkpoint(latest_checkpoint(first))[1]["neighbor_search_state"]
+    assert state["last"] == "amr_loose" and state["builds"]["amr_loose"] > 0, state
+    ok(run_cli("run", deck, "--resume", first, "--max-steps", 160, "--quiet"))
+    assert assert_same_state(straight, first) == 160
+    ns_a = read_summary(straight / "summary.json")["neighbor_search"]
+    ns_b = read_summary(first / "summary.json")["neighbor_search"]
+    assert ns_a["builds_by_method"] == ns_b["builds_by_method"]
+    assert ns_a["method_switches"] == ns_b["method_switches"] >= 1
 
 
 def test_resume_from_a_mid_run_checkpoint_into_another_directory(tmp_path):

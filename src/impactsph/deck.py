@@ -48,7 +48,7 @@ __all__ = ["DeckError", "Deck", "load_deck", "describe", "format_key"]
 
 KERNELS = ("cubic_spline", "quintic_spline", "gaussian")
 DENSITY_METHODS = ("continuity", "summation")
-NEIGHBOR_SEARCHES = ("amr", "amr_loose", "uniform", "brute")
+NEIGHBOR_SEARCHES = ("auto", "amr", "amr_loose", "uniform", "brute")
 GEOMETRIES = ("cartesian", "axisymmetric")
 SHAPE_TYPES = ("box", "sphere", "cylinder")
 EOS_TYPES = ("ideal_gas", "mie_gruneisen", "jwl")
@@ -506,8 +506,9 @@ class Sph(_Model):
         Literal["continuity", "summation"], _choice("density method", DENSITY_METHODS)
     ] = "continuity"
     neighbor_search: Annotated[
-        Literal["amr", "amr_loose", "uniform", "brute"], _choice("neighbor search", NEIGHBOR_SEARCHES)
-    ] = "amr"
+        Literal["auto", "amr", "amr_loose", "uniform", "brute"],
+        _choice("neighbor search", NEIGHBOR_SEARCHES),
+    ] = "auto"
     xsph: Annotated[float, BeforeValidator(_real), _bound(">=", 0.0), _bound("<=", 1.0)] = 0.0
     viscosity: Viscosity = Field(default_factory=Viscosity)
     artificial_stress: ArtificialStress = Field(default_factory=ArtificialStress)
@@ -522,15 +523,16 @@ class Sph(_Model):
     # extension: floor on the continuity density, as a factor of the reference density
     density_min_factor: Annotated[float, BeforeValidator(_real), _bound(">", 0.0), _bound("<", 1.0)] | None = None
     # extension: floor on the continuity density at this factor of the number-density
-    # estimate m_i sum_j W_ij (0: off); see engine.Solver.step
-    number_density_floor: Annotated[float, BeforeValidator(_real), _bound(">=", 0.0), _bound("<", 1.0)] = 0.0
+    # estimate m_i sum_j W_ij for every material (0: off); left out: 0.5 for the ideal
+    # gases, off for the others (engine.DEFAULT_NUMBER_DENSITY_FLOOR)
+    number_density_floor: Annotated[float, BeforeValidator(_real), _bound(">=", 0.0), _bound("<", 1.0)] | None = None
 
     @model_validator(mode="after")
     def _options_that_apply(self) -> "Sph":
         if self.density_min_factor is not None and self.density == "summation":
             raise _fail("applies to continuity density only (density = \"summation\" here)",
                         "density_min_factor")
-        if self.number_density_floor > 0.0 and self.density == "summation":
+        if self.number_density_floor and self.density == "summation":
             raise _fail("applies to continuity density only (density = \"summation\" here)",
                         "number_density_floor")
         if not self.variable_h:

@@ -304,6 +304,7 @@ class RunDriver:
         solver = self.sim.solver
         return {"time": s.time, "step": s.step, "dim": s.dim, "n": self._n_total(s),
                 "builds": solver.builds, "builds_since_sort": solver.builds_since_sort,
+                "neighbor_search_state": solver.search_state(),
                 "energy_initial": self.sim.energy_initial,
                 "momentum_initial": list(map(float, self.sim.momentum_initial)),
                 "mass_initial": self.sim.mass_initial, "wall_seconds": wall,
@@ -370,6 +371,9 @@ class RunDriver:
                 "cells": nl.cells if nl is not None else 0,
                 "levels": nl.levels if nl is not None else 0,
                 "builds": sim.solver.builds,
+                **({"builds_by_method": st["builds"], "method_last": st["last"],
+                    "method_switches": st["switches"]}
+                   if (st := sim.solver.search_state()) is not None else {}),
             },
             "timing": {
                 "neighbor_search_seconds": sim.solver.timing.neighbors,
@@ -510,7 +514,8 @@ class RunDriver:
         try:
             if resume is not None:
                 sim.state = state
-                solver.restore(state, int(attrs["builds"]), int(attrs["builds_since_sort"]))
+                solver.restore(state, int(attrs["builds"]), int(attrs["builds_since_sort"]),
+                               attrs.get("neighbor_search_state"))
                 sim.energy_initial = attrs["energy_initial"]
                 sim.momentum_initial = np.asarray(attrs["momentum_initial"], dtype=float)
                 sim.mass_initial = attrs["mass_initial"]

@@ -21,13 +21,12 @@ from .integrate import (
     time_step_limit,
 )
 from .kernels import KERNEL_IDS, KERNEL_SUPPORT
-from .materials.table import ST_SHEAR_MODULUS, STRENGTH_NONE, MaterialTable
+from .materials.table import EOS_IDEAL_GAS, ST_SHEAR_MODULUS, STRENGTH_NONE, MaterialTable
 from .neighbors import NeighborList, make_search
 from .physics.rates import (
     artificial_stress,
     compute_rates,
     kernel_gradient_correction,
-    number_density_floor,
     summation_density,
 )
 from .state import State
@@ -69,6 +68,12 @@ def update_failure(material, spall_strength, p, damage):
             damage[i] = 1.0
 
 
+#: the number-density floor's factor for ideal-gas materials when the deck sets none:
+#: a blast's hot core keeps its continuity density within a factor 2 of its
+#: particles' number density (benchmarks/blast_2d.py: shock +8.0 % without, +2.4 % with)
+DEFAULT_NUMBER_DENSITY_FLOOR = 0.5
+
+
 @dataclass
 class SolverOptions:
     """Numerical options (resolved from the deck's [sph] and [time] tables)."""
@@ -83,7 +88,7 @@ class SolverOptions:
     cfl: float = 0.3
     variable_h: bool = True
     summation: bool = False
-    search: str = "amr"
+    search: str = "auto"
     skin: float = 0.1
     amr_alpha: float = 1.5
     burn_width: float = 3.0
@@ -94,7 +99,9 @@ class SolverOptions:
     h_min_factor: float = 0.0  # variable h bounded to [min, max] x the reference h (deck options)
     h_max_factor: float = math.inf
     density_min_factor: float = 0.0  # continuity density floor, x the reference density (deck option)
-    number_density_floor: float = 0.0  # continuity density floor, x m_i sum_j W_ij (deck option)
+    #: continuity density floor, x m_i sum_j W_ij (deck option); None: the default,
+    #: DEFAULT_NUMBER_DENSITY_FLOOR for ideal-gas materials and off for the others
+    number_density_floor: float | None = None
 
     @property
     def kappa(self) -> float:
@@ -119,7 +126,8 @@ class SolverOptions:
             h_min_factor=0.0 if sph.h_min_factor is None else float(sph.h_min_factor),
             h_max_factor=math.inf if sph.h_max_factor is None else float(sph.h_max_factor),
             density_min_factor=0.0 if sph.density_min_factor is None else float(sph.density_min_factor),
-            number_density_floor=0.0 if sph.density == "summation" else float(sph.number_density_floor),
+            number_density_floor=(0.0 if sph.density == "summation" else
+                                  None if sph.number_density_floor is None else float(sph.number_density_floor)),
         )
 
 
@@ -138,7 +146,7 @@ class Solver:
         self.table = table
         self.planes = planes
         dim = options.dim
-        search_opts = {"alpha": options.amr_alpha} if options.search == "amr" else {}
+        search_opts = {"alpha": options.amr_alpha} if options.search in ("amr", "auto") else {}
         self.search = make_search(options.search, dim, **search_opts)
         self.ghosts = GhostSet(planes, 0)
         self.nlist: NeighborList | None = None
@@ -150,6 +158,12 @@ class Solver:
         self.has_strength = bool(np.any(table.strength_type != STRENGTH_NONE))
         self.has_failure = bool(np.any(np.isfinite(table.spall_strength)))
         self.use_astress = options.as_epsilon > 0.0
+        # number-density floor per material: the deck's factor for all, or by default
+        # for the ideal gases only (docs/performance.md, "The default path on a blast")
+        f = options.number_density_floor
+        self.floor_factor = (np.where(table.eos_type == EOS_IDEAL_GAS, DEFAULT_NUMBER_DENSITY_FLOOR, 0.0)
+                             if f is None else np.full(table.eos_type.shape[0], float(f)))
+        self.has_number_density_floor = bool(np.any(self.floor_factor > 0.0))
         self.last_rebuild_step = -1
 
     # ---------------------------------------------------------------- neighbors
@@ -191,6 +205,16 @@ class Solver:
         if not allow_sort:
             self.builds_since_sort += 1
         self.timing.neighbors += _time.perf_counter() - t0
+
+    def search_state(self) -> dict | None:
+        """The neighbor search's own state for checkpoints (the default search's
+        choice between methods; None for the others)."""
+        get = getattr(self.search, "get_state", None)
+        return get() if get is not None else None
+
+    def _restore_search(self, search_state: dict | None) -> None:
+        if search_state is not None and hasattr(self.search, "set_state"):
+            self.search.set_state(search_state)
 
     def _extended_positions(self, x: np.ndarray) -> np.ndarray:
         if self.ghosts.n_ghost == 0:
@@ -235,12 +259,6 @@ class Solver:
             rho = np.empty(n)
             summation_density(n, ext["x"], ext["mass"], ext["h"], nl.offsets, nl.indices, opt.kernel, rho)
             fields["rho"] = rho
-        rho_floor = None
-        if opt.number_density_floor > 0.0:
-            ext = self._extend({"x": x, "h": h, "mass": state.mass})  # reused for the rates below
-            rho_floor = np.empty(n)
-            number_density_floor(n, ext["x"], ext["mass"], ext["h"], nl.offsets, nl.indices, opt.kernel,
-                                 opt.number_density_floor, rho_floor)
         p, c = self.equation_of_state(state.material, rho, fields["e"], fields["burn"], state.damage)
         S = fields["S"]
         use_as = self.use_astress and (self.has_strength or self._global_any(bool(np.any(p < 0.0))))
@@ -270,11 +288,16 @@ class Solver:
         L = np.empty((n, 3, 3))
         vx = np.empty((n, dim))
         mu = np.empty(n)
+        # the number-density sum of the density floor comes out of the same pair pass
+        wsum = np.empty(n) if self.has_number_density_floor else None
         compute_rates(n, ext["x"], ext["v"], ext["mass"], ext["rho"], ext["p"], ext["c"], ext["h"],
                       S_ext, R_ext, ext["spacing"], nl.offsets, nl.indices, opt.kernel,
                       opt.alpha, opt.beta, opt.as_n, opt.xsph, use_as,
                       opt.corrected_gradient and not opt.corrected_kernel, binv_ext, opt.corrected_kernel,
-                      drho, dv, de, L, vx, mu)
+                      drho, dv, de, L, vx, mu, wsum)
+        rho_floor = None
+        if wsum is not None:  # sph.number_density_floor: f m_i sum_j W_ij (rates.number_density_floor)
+            rho_floor = self.floor_factor[state.material] * state.mass * wsum
         if opt.fixed_bodies:  # held still: no acceleration, no XSPH drift (v stays 0, x stays put)
             held = np.isin(state.body, opt.fixed_bodies)
             dv[held] = 0.0
@@ -444,9 +467,12 @@ class Solver:
             return True
         return False
 
-    def restore(self, state: State, builds: int, builds_since_sort: int) -> None:
+    def restore(self, state: State, builds: int, builds_since_sort: int,
+                search_state: dict | None = None) -> None:
         """After loading a checkpoint: rebuild ghosts and lists from the
-        reference positions of the last build (as the original run had them)."""
+        reference positions of the last build (as the original run had them);
+        search_state: the default search's choice (``search_state()`` of the run)."""
+        self._restore_search(search_state)
         self.build_neighbors(state, state.x_build.copy(), state.h_build.copy(), allow_sort=False)
         self.builds = builds
         self.builds_since_sort = builds_since_sort

@@ -14,7 +14,9 @@ are reproducible and restarts bit for bit.
 Backends: ``brute`` (the O(N^2) oracle, kept forever), ``uniform`` (cell
 list with cell size max r_i), ``amr`` (the paper's adaptive 2^d-tree
 background grid, section 2.4) and ``amr_loose`` (a loose 2^d tree: each
-particle stored at the level of its own support, for strongly mixed h).
+particle stored at the level of its own support, for strongly mixed h), and
+``auto`` (the default: the AMR grid, or the loose tree where the grid's
+candidates outgrow its pairs; rows sorted so the choice changes no answer).
 """
 
 from __future__ import annotations
@@ -81,7 +83,7 @@ def row_length_summary(hist: np.ndarray) -> dict:
 
 
 def make_search(method: str, dim: int, **options):
-    """Factory: ``method`` in {"amr", "amr_loose", "uniform", "brute"}."""
+    """Factory: ``method`` in {"auto", "amr", "amr_loose", "uniform", "brute"}."""
     if method == "brute":
         from .brute import BruteForceSearch
 
@@ -98,6 +100,10 @@ def make_search(method: str, dim: int, **options):
         from .loose import LooseTreeSearch
 
         return LooseTreeSearch(dim)
+    if method == "auto":
+        from .auto import AutoSearch
+
+        return AutoSearch(dim, **options)
     raise ValueError(f"unknown neighbor search method {method!r}")
 
 

@@ -31,6 +31,7 @@ from .comm import (
     allreduce_any,
     allreduce_max,
     allreduce_min,
+    allreduce_sum,
     allreduce_sum_int,
     alltoallv_rows,
     exchange_counts,
@@ -67,6 +68,8 @@ class ParallelSolver(Solver):
         self.last_imbalance = 0.0
         self.fresh_layout = True
         self.timing.comm = 0.0
+        if hasattr(self.search, "reduce"):  # the default search decides on global counts
+            self.search.reduce = lambda v: allreduce_sum(comm, v)
 
     # ------------------------------------------------------------ distribution
     def distribute(self, full: State) -> State:
@@ -296,12 +299,15 @@ class ParallelSolver(Solver):
         self.builds -= 1
         return super().initialize(state)
 
-    def restore(self, state: State, builds: int, builds_since_sort: int) -> None:
+    def restore(self, state: State, builds: int, builds_since_sort: int,
+                search_state: dict | None = None) -> None:
+        self._restore_search(search_state)
         self._build(state, state.x_build.copy(), state.h_build.copy())
         if self.fresh_layout:
             works = self.work_per_rank(state)
             if imbalance(works) > self.threshold:
                 self._repartition(state)
+                self._restore_search(search_state)
                 self._build(state, state.x_build.copy(), state.h_build.copy())
         self.builds = builds
         self.builds_since_sort = builds_since_sort

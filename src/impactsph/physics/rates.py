@@ -43,12 +43,18 @@ from ..kernels import _dshape, _shape, kernel_norm, kernel_support, kernel_w
 @nb.njit(cache=True, inline="always")
 def _rates_row(
     i, DIM, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-    kernel, kappa2, norm, alpha, beta, as_n, xsph_eps, use_astress, correct_grad,
-    binv, correct_kernel, drho, dv, de, L, vxsph, mu_max,
+    kernel, alpha, beta, as_n, xsph_eps, use_astress, correct_grad,
+    binv, correct_kernel, drho, dv, de, L, vxsph, mu_max, wsum,
 ):
     """All sums of real particle i; DIM is a compile-time constant at each
     call site (the inliner copies this body per dimension), so the component
-    code below is straight-line scalar code held in registers."""
+    code below is straight-line scalar code held in registers.  wsum: the
+    number-density sum's output, or an empty array for none.  (At most 30
+    arguments: beyond that CPython passes a tuple, which numba cannot inline.)"""
+    kap = kernel_support(kernel)
+    kappa2 = kap * kap
+    norm = kernel_norm(kernel, DIM)
+    want_w = wsum.shape[0] > 0
     xi0 = x[i, 0]
     vi0 = v[i, 0]
     xi1 = 0.0
@@ -128,6 +134,7 @@ def _rates_row(
     b21 = 0.0
     b22 = 0.0
     mumax = 0.0
+    acc_w = 0.0
     pow4 = as_n == 4.0
     for kk in range(offsets[i], offsets[i + 1]):
         j = indices[kk]
@@ -157,6 +164,8 @@ def _rates_row(
             hinv_d *= hinv
         if DIM == 3:
             hinv_d *= hinv
+        if want_w:
+            acc_w += norm * hinv_d * _shape(kernel, q)
         dshape = _dshape(kernel, q)
         dwdr = norm * hinv_d * hinv * dshape
         if dwdr == 0.0:
@@ -352,6 +361,14 @@ def _rates_row(
     drho[i] = acc_rho
     de[i] = acc_e
     mu_max[i] = mumax
+    if want_w:  # the number-density sum, self term included (number_density_floor)
+        hself = 1.0 / hi
+        hself_d = hself
+        if DIM >= 2:
+            hself_d *= hself
+        if DIM == 3:
+            hself_d *= hself
+        wsum[i] = acc_w + norm * hself_d * _shape(kernel, 0.0)
     dv[i, 0] = av0
     vxsph[i, 0] = ax0
     if DIM >= 2:
@@ -424,10 +441,13 @@ def _rates_row(
     L[i, 2, 2] = l22
 
 
+_NO_WSUM = np.zeros(0)
+
+
 def compute_rates(
     n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
     kernel, alpha, beta, as_n, xsph_eps, use_astress, correct_grad,
-    binv, correct_kernel, drho, dv, de, L, vxsph, mu_max,
+    binv, correct_kernel, drho, dv, de, L, vxsph, mu_max, wsum=None,
 ):
     """Evaluate all rates for the first ``n_real`` particles.
 
@@ -449,11 +469,17 @@ def compute_rates(
     particle's work uses its own corrected gradient).  With correct_kernel the
     post-multiplication of correct_grad is not needed (pass False).
 
+    wsum (n_real,) [1/m^dim], optional: filled with sum_j W(r_ij, h_ij) + W(0, h_i), the
+    number-density sum of ``number_density_floor`` (its oracle), in the same pass
+    (coincident pairs, r_ij = 0, are left out of it as out of every rate).
+
     Pairs of the list beyond the kernel support (the Verlet skin) are skipped
     before any kernel work.  The loop body is specialised per dimension.
     """
+    if wsum is None:
+        wsum = _NO_WSUM
     args = (n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel, alpha, beta,
-            as_n, xsph_eps, use_astress, correct_grad, binv, drho, dv, de, L, vxsph, mu_max)
+            as_n, xsph_eps, use_astress, correct_grad, binv, drho, dv, de, L, vxsph, mu_max, wsum)
     if correct_kernel:  # a separate compiled loop: the plain one keeps its registers
         _compute_rates_corrected(*args)
     else:
@@ -479,52 +505,49 @@ def _rate_coefficients(S, p, rho, mass):
 def _rates_rows(
     n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
     kernel, alpha, beta, as_n, xsph_eps, use_astress, correct_grad,
-    binv, CK, drho, dv, de, L, vxsph, mu_max,
+    binv, CK, drho, dv, de, L, vxsph, mu_max, wsum,
 ):
     """The rows of all real particles, the dimension dispatched per call site
     (inlined into the two compiled loops below, CK a constant in each)."""
     dim = x.shape[1]
     coef = _rate_coefficients(S, p, rho, mass)
-    kap = kernel_support(kernel)
-    kappa2 = kap * kap
-    norm = kernel_norm(kernel, dim)
     for i in nb.prange(n_real):
         if dim == 2:
             _rates_row(i, 2, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                       kernel, kappa2, norm, alpha, beta, as_n, xsph_eps, use_astress,
-                       correct_grad, binv, CK, drho, dv, de, L, vxsph, mu_max)
+                       kernel, alpha, beta, as_n, xsph_eps, use_astress,
+                       correct_grad, binv, CK, drho, dv, de, L, vxsph, mu_max, wsum)
         elif dim == 3:
             _rates_row(i, 3, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                       kernel, kappa2, norm, alpha, beta, as_n, xsph_eps, use_astress,
-                       correct_grad, binv, CK, drho, dv, de, L, vxsph, mu_max)
+                       kernel, alpha, beta, as_n, xsph_eps, use_astress,
+                       correct_grad, binv, CK, drho, dv, de, L, vxsph, mu_max, wsum)
         else:
             _rates_row(i, 1, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                       kernel, kappa2, norm, alpha, beta, as_n, xsph_eps, use_astress,
-                       correct_grad, binv, CK, drho, dv, de, L, vxsph, mu_max)
+                       kernel, alpha, beta, as_n, xsph_eps, use_astress,
+                       correct_grad, binv, CK, drho, dv, de, L, vxsph, mu_max, wsum)
 
 
 @nb.njit(cache=True, parallel=True, fastmath=False)
 def _compute_rates_plain(
     n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
     kernel, alpha, beta, as_n, xsph_eps, use_astress, correct_grad,
-    binv, drho, dv, de, L, vxsph, mu_max,
+    binv, drho, dv, de, L, vxsph, mu_max, wsum,
 ):
     """compute_rates with correct_kernel = False."""
     _rates_rows(n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel, alpha,
                 beta, as_n, xsph_eps, use_astress, correct_grad, binv, False, drho, dv, de, L,
-                vxsph, mu_max)
+                vxsph, mu_max, wsum)
 
 
 @nb.njit(cache=True, parallel=True, fastmath=False)
 def _compute_rates_corrected(
     n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
     kernel, alpha, beta, as_n, xsph_eps, use_astress, correct_grad,
-    binv, drho, dv, de, L, vxsph, mu_max,
+    binv, drho, dv, de, L, vxsph, mu_max, wsum,
 ):
     """compute_rates with correct_kernel = True."""
     _rates_rows(n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel, alpha,
                 beta, as_n, xsph_eps, use_astress, correct_grad, binv, True, drho, dv, de, L,
-                vxsph, mu_max)
+                vxsph, mu_max, wsum)
 
 
 @nb.njit(cache=True, parallel=True)
@@ -619,13 +642,15 @@ def summation_density(n_real, x, mass, h, offsets, indices, kernel, out):
 
 
 @nb.njit(cache=True, parallel=True)
-def number_density_floor(n_real, x, mass, h, offsets, indices, kernel, factor, out):
-    """out_i = factor m_i sum_j W(r_ij, h_ij), self term included [kg/m^3]: ``factor``
-    times the number-density estimate of the density (Hu & Adams 2006, J. Comput.
-    Phys. 213, eq. 8: rho_i = m_i sum_j W_ij), which needs no neighbour's density or
-    mass and so holds across density contrasts.  out: (n_real,)."""
+def number_density_floor(n_real, x, mass, h, offsets, indices, kernel, material, factor, out):
+    """out_i = f m_i sum_j W(r_ij, h_ij), self term included [kg/m^3], f =
+    factor[material_i] (M,): f times the number-density estimate of the density (Hu &
+    Adams 2006, J. Comput. Phys. 213, eq. 8: rho_i = m_i sum_j W_ij), which needs no
+    neighbour's density or mass and so holds across density contrasts; 0 where f = 0
+    (the sum is skipped).  out: (n_real,)."""
     for i in nb.prange(n_real):
-        out[i] = factor * mass[i] * _kernel_sum(i, x, mass, h, offsets, indices, kernel, True)
+        f = factor[material[i]]
+        out[i] = f * mass[i] * _kernel_sum(i, x, mass, h, offsets, indices, kernel, True) if f > 0.0 else 0.0
 
 
 @nb.njit(cache=True, inline="always")
