@@ -112,7 +112,7 @@ def test_table_errors_name_the_key():
             {"al": {"density": 1.0, "eos": {"type": "mie_gruneisen", "c0": 1.0, "gamma0": 2.0}}}
         )
     with pytest.raises(ValueError, match=r"materials\.x\.eos\.type"):
-        build_material_table({"x": {"density": 1.0, "eos": {"type": "tillotson"}}})
+        build_material_table({"x": {"density": 1.0, "eos": {"type": "sesame"}}})
     with pytest.raises(ValueError, match=r"materials\.x\.strength\.yield_stress"):
         build_material_table(
             {"x": {**mg_material(), "strength": {"type": "von_mises", "shear_modulus": 1e9}}}

@@ -1,12 +1,13 @@
 """Equations of state, dispatched by integer id inside compiled code.
 
-One module per EOS (:mod:`.ideal_gas`, :mod:`.mie_gruneisen`, :mod:`.jwl`),
+One module per EOS (:mod:`.ideal_gas`, :mod:`.mie_gruneisen`, :mod:`.jwl`, :mod:`.tillotson`),
 each with the same ``pressure_and_c2(params, rho0, rho, e, burn) -> (p, c^2)``;
 ids and parameter slots are in :mod:`impactsph.materials.table`.
 
 Sound-speed floor: c = sqrt(c^2) where c^2 = dp/drho|_e + p/rho^2 dp/de,
 but never below ``c_min = max(SOUND_SPEED_FLOOR, SOUND_SPEED_FLOOR_FRACTION *
-c_ref)``, with c_ref = c0 (Mie-Gruneisen), D_cj (JWL) and 0 (ideal gas, no
+c_ref)``, with c_ref = c0 (Mie-Gruneisen), D_cj (JWL), sqrt(A / rho0)
+(Tillotson: the bulk sound speed of the reference state) and 0 (ideal gas, no
 natural scale, so only the absolute 1e-6 m/s floor). A NaN or negative c^2
 (e.g. deep uncut tension) also gives c_min, so c is never 0 or NaN; p is not
 sanitised (a NaN pressure must reach the caller's NaN check).
@@ -20,10 +21,12 @@ from ..materials.table import (
     EOS_IDEAL_GAS,
     EOS_JWL,
     EOS_MIE_GRUNEISEN,
+    EOS_TILLOTSON,
     JWL_D_CJ,
     MG_C0,
+    TILL_A,
 )
-from . import ideal_gas, jwl, mie_gruneisen
+from . import ideal_gas, jwl, mie_gruneisen, tillotson
 from .jwl import cj_state, lighting_times, update_burn_fraction
 
 SOUND_SPEED_FLOOR = 1e-6  # [m/s]
@@ -47,6 +50,9 @@ def eos_pressure(eos_type, params, rho0, rho, e, burn):
     elif eos_type == EOS_JWL:
         p, c2 = jwl.pressure_and_c2(params, rho0, rho, e, burn)
         c_ref = params[JWL_D_CJ]
+    elif eos_type == EOS_TILLOTSON:
+        p, c2 = tillotson.pressure_and_c2(params, rho0, rho, e, burn)
+        c_ref = math.sqrt(params[TILL_A] / rho0)
     else:
         return math.nan, SOUND_SPEED_FLOOR
     c_min = max(SOUND_SPEED_FLOOR, SOUND_SPEED_FLOOR_FRACTION * c_ref)

@@ -22,6 +22,14 @@ EOS ids and ``eos_params`` slots
     7 ``V_cj`` = rho0 / rho_cj [-] (computed: CJ point of the products'
     Hugoniot, used by the beta-burn term), 8 ``P_cj`` [Pa] (computed),
     9 ``D_cj`` computed from the Hugoniot [m/s] (for reference / checks).
+``EOS_TILLOTSON = 3``  ``{"type": "tillotson", "A", "B", "E0", "E_iv", "E_cv", "a", "b",
+"alpha", "beta", "rho0"?, "pressure_min"?}``
+    0 ``A`` [Pa], 1 ``B`` [Pa], 2 ``E0`` [J/kg], 3 ``E_iv`` [J/kg] (incipient
+    vaporisation), 4 ``E_cv`` [J/kg] (complete vaporisation, > E_iv), 5 ``a`` [-],
+    6 ``b`` [-], 7 ``alpha`` [-], 8 ``beta`` [-],
+    9 ``pressure_min`` [Pa] (tension cut-off; default -inf = none).
+    The reference density is the material's ``density``; ``rho0``, if given, must
+    equal it (it is not stored).
 
 Strength ids and ``strength_params`` slots
 ------------------------------------------
@@ -60,7 +68,13 @@ N_PARAMS = 16
 EOS_IDEAL_GAS = 0
 EOS_MIE_GRUNEISEN = 1
 EOS_JWL = 2
-EOS_IDS = {"ideal_gas": EOS_IDEAL_GAS, "mie_gruneisen": EOS_MIE_GRUNEISEN, "jwl": EOS_JWL}
+EOS_TILLOTSON = 3
+EOS_IDS = {
+    "ideal_gas": EOS_IDEAL_GAS,
+    "mie_gruneisen": EOS_MIE_GRUNEISEN,
+    "jwl": EOS_JWL,
+    "tillotson": EOS_TILLOTSON,
+}
 
 STRENGTH_NONE = 0
 STRENGTH_ELASTIC = 1
@@ -89,6 +103,16 @@ JWL_D_CJ = 6
 JWL_V_CJ = 7
 JWL_P_CJ = 8
 JWL_D_CJ_COMPUTED = 9
+TILL_A = 0
+TILL_B = 1
+TILL_E0 = 2
+TILL_E_IV = 3
+TILL_E_CV = 4
+TILL_LOWER_A = 5  # the deck's "a"
+TILL_LOWER_B = 6  # the deck's "b"
+TILL_ALPHA = 7
+TILL_BETA = 8
+TILL_PRESSURE_MIN = 9
 
 # strength_params slots
 ST_SHEAR_MODULUS = 0
@@ -114,6 +138,17 @@ _EOS_KEYS = {
         ("R2", JWL_R2),
         ("omega", JWL_OMEGA),
         ("e0", JWL_E0),
+    ),
+    "tillotson": (
+        ("A", TILL_A),
+        ("B", TILL_B),
+        ("E0", TILL_E0),
+        ("E_iv", TILL_E_IV),
+        ("E_cv", TILL_E_CV),
+        ("a", TILL_LOWER_A),
+        ("b", TILL_LOWER_B),
+        ("alpha", TILL_ALPHA),
+        ("beta", TILL_BETA),
     ),
 }
 _STRENGTH_KEYS = {
@@ -261,6 +296,24 @@ def build_material_table(materials: dict[str, dict]) -> MaterialTable:
             p[JWL_V_CJ] = V
             p[JWL_P_CJ] = P
             p[JWL_D_CJ_COMPUTED] = D
+        elif etype == "tillotson":
+            p = eos_params[m]
+            pmin = eos.get("pressure_min")
+            p[TILL_PRESSURE_MIN] = (
+                -np.inf if pmin is None else _number(pmin, f"{where}.eos.pressure_min")
+            )
+            if p[TILL_E_CV] <= p[TILL_E_IV]:
+                raise ValueError(f"{where}.eos.E_cv: must exceed E_iv")
+            if p[TILL_A] <= 0.0:
+                raise ValueError(f"{where}.eos.A: must be > 0")
+            if p[TILL_E0] <= 0.0:
+                raise ValueError(f"{where}.eos.E0: must be > 0")
+            if eos.get("rho0") is not None:
+                rho0 = _number(eos["rho0"], f"{where}.eos.rho0")
+                if abs(rho0 - density[m]) > 1e-12 * density[m]:
+                    raise ValueError(
+                        f"{where}.eos.rho0: must equal density ({density[m]:g}), got {rho0:g}"
+                    )
 
         # --- strength
         strength = mat.get("strength", "none")
