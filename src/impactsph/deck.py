@@ -51,7 +51,7 @@ DENSITY_METHODS = ("continuity", "summation")
 NEIGHBOR_SEARCHES = ("amr", "amr_loose", "uniform", "brute")
 GEOMETRIES = ("cartesian", "axisymmetric")
 SHAPE_TYPES = ("box", "sphere", "cylinder")
-EOS_TYPES = ("ideal_gas", "mie_gruneisen", "jwl")
+EOS_TYPES = ("ideal_gas", "mie_gruneisen", "jwl", "tillotson")
 STRENGTH_TYPES = ("none", "elastic", "von_mises", "johnson_cook")
 BOUNDARY_TYPES = ("symmetry", "wall")
 AXES = ("x", "y", "z")
@@ -392,8 +392,37 @@ class JWL(_Model):
     D_cj: Positive
 
 
+class Tillotson(_Model):
+    """Tillotson 1962 (Melosh 1989; Benz & Asphaug 1999): A, B [Pa]; E0, E_iv, E_cv [J/kg].
+
+    ``rho0`` [kg/m^3] (optional) must equal the material's ``density``, which is the
+    reference density. ``pressure_min`` [Pa] (extension, optional): tension cut-off, <= 0.
+    """
+
+    type: Literal["tillotson"]
+    rho0: Positive | None = None
+    A: Positive
+    B: NonNegative
+    E0: Positive
+    E_iv: NonNegative
+    E_cv: Positive
+    a: NonNegative
+    b: NonNegative
+    alpha: NonNegative
+    beta: NonNegative
+    pressure_min: NonPositive | None = None
+
+    @model_validator(mode="after")
+    def _vaporisation_order(self) -> "Tillotson":
+        if self.E_cv <= self.E_iv:
+            raise _fail(
+                f"must be > E_iv ({_num(self.E_iv)} J/kg), got {_num(self.E_cv)} J/kg", "E_cv"
+            )
+        return self
+
+
 Eos = Annotated[
-    Union[IdealGas, MieGruneisen, JWL],  # noqa: UP007
+    Union[IdealGas, MieGruneisen, JWL, Tillotson],  # noqa: UP007
     Field(discriminator="type"),
     _tagged("eos", EOS_TYPES),
 ]
@@ -469,6 +498,14 @@ class Material(_Model):
                 "required key is missing (johnson_cook thermal softening needs temperature, "
                 "T from e / specific_heat)",
                 "specific_heat",
+            )
+        rho0 = getattr(self.eos, "rho0", None)
+        if rho0 is not None and abs(rho0 - self.density) > 1e-12 * self.density:
+            raise _fail(
+                f"must equal density ({_num(self.density)} kg/m^3; the reference density is the "
+                f"material's density), got {_num(rho0)}",
+                "eos",
+                "rho0",
             )
         pmin = getattr(self.eos, "pressure_min", None)
         if self.spall_strength is not None and pmin is not None and pmin > -self.spall_strength:
