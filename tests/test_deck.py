@@ -374,8 +374,9 @@ def test_describe_deck():
 
 # ------------------------------------------------------------------------- the library
 
-LIBRARY_NAMES = ["Al2024-T351", "Al6061-T6", "OFHC-Cu", "Steel4340", "TNT", "PETN", "CompB-3",
-                 "air", "ideal_gas_1.4", "ideal_gas_5_3", "rubber"]  # fmt: skip
+LIBRARY_NAMES = ["Al2024-T351", "Al6061-T6", "OFHC-Cu", "Steel4340", "basalt_tillotson",
+                 "aluminum_tillotson", "TNT", "PETN", "CompB-3", "air", "ideal_gas_1.4",
+                 "ideal_gas_5_3", "rubber"]  # fmt: skip
 
 
 def test_library_has_the_materials_and_each_validates():
