@@ -1,4 +1,5 @@
-"""The ``impactsph`` command (INTERFACE.md section 2): run, check, plot, materials.
+"""The ``impactsph`` command (INTERFACE.md sections 2, 7): run, check, plot, materials,
+debris, fragments.
 
 Exit codes: 0 finished; 2 invalid deck or arguments (one line on stderr,
 nothing written); 3 numerical failure (checkpoint + summary written first);
@@ -51,6 +52,11 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("run_dir")
     d.add_argument("--time", type=float, default=None, help="one snapshot (nearest); default all")
     d.add_argument("--out", default=None, help="write the JSON to this file (default: stdout)")
+    f = sub.add_parser("fragments", help="fragments of a snapshot: masses, velocities, N(>m) (JSON)")
+    f.add_argument("run_dir")
+    f.add_argument("--time", type=float, default=None, help="the snapshot nearest T [s]; default the last")
+    f.add_argument("--out", default=None, help="write the JSON to this file (default: stdout)")
+    f.add_argument("--plot", default=None, help="draw N(>m) log-log to this PNG")
     return p
 
 
@@ -237,11 +243,54 @@ def cmd_debris(args) -> int:
     return EXIT_OK
 
 
+def _output_file_error(option: str, value: str | None, suffix: str | None = None) -> str | None:
+    """Why ``value`` cannot be written as the output file of ``option`` (None if it can)."""
+    if value is None:
+        return None
+    path = Path(value)
+    if suffix is not None and path.suffix.lower() != suffix:
+        return f"{option} {value}: must end in {suffix}"
+    if path.is_dir():
+        return f"{option} {value}: is a directory"
+    parent = path.parent
+    problem = _check_out_dir(parent)
+    if problem:  # "--out PARENT: why"
+        return f"{option} {value}: directory {parent}: " + problem.split(": ", 1)[1]
+    return None
+
+
+def cmd_fragments(args) -> int:
+    import json
+
+    from .analysis.fragments import analyse_run, fragments_figure, write_report
+
+    run_dir = Path(args.run_dir)
+    if not (run_dir / "snapshots.pvd").exists():
+        return _input_error(f"RUN_DIR {run_dir}: not a run directory (no snapshots.pvd)")
+    if args.time is not None and not math.isfinite(args.time):
+        return _input_error(f"--time: must be a finite time [s], got {args.time:g}")
+    for option, value, suffix in (("--out", args.out, None), ("--plot", args.plot, ".png")):
+        problem = _output_file_error(option, value, suffix)
+        if problem:
+            return _input_error(problem)
+    try:
+        report = analyse_run(run_dir, time=args.time)
+    except (KeyError, ValueError, FileNotFoundError) as err:
+        return _input_error(f"fragments: {err}")
+    if args.plot is not None:
+        fragments_figure(report, args.plot)
+    if args.out is None:
+        print(json.dumps(report))
+    else:
+        print(write_report(report, args.out))
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     _one_line_warnings()
     args = _parser().parse_args(argv)
     handler = {"run": cmd_run, "check": cmd_check, "plot": cmd_plot, "materials": cmd_materials,
-               "debris": cmd_debris}[args.command]
+               "debris": cmd_debris, "fragments": cmd_fragments}[args.command]
     return handler(args)
 
 
