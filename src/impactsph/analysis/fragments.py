@@ -286,7 +286,7 @@ def _labels_compiled(x: np.ndarray, support: np.ndarray) -> np.ndarray | None:
     for a in range(len(grids)):
         for b in range(a + 1, len(grids)):
             ga, gb = grids[a], grids[b]
-            if ga.cell_keys.size > gb.cell_keys.size:  # the fewer cells outside
+            if ga.side > gb.side:  # scan the coarser grid (a few of its cells in reach)
                 ga, gb = gb, ga
             dmax = 0.5 * (ga.smax + gb.smax) + ga.side * math.sqrt(dim)
             reach = math.ceil(dmax / gb.side)
