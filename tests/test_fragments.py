@@ -396,3 +396,26 @@ def test_analyse_snapshot_without_optional_fields():
     snap.pop("smoothing_length")
     with pytest.raises(KeyError, match="smoothing_length"):
         analyse_snapshot(snap, load_deck(_deck()).resolved_dict(), 0.0)
+
+
+def test_debris_report_carries_the_fragment_statistics(tmp_path):
+    """``impactsph debris`` adds ``fragments`` (count, largest share, slope) to each
+    snapshot's report, equal to ``impactsph fragments`` at that time; its other keys stay."""
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).parent))
+    from test_impact_cases import _homologous_run
+
+    from impactsph.analysis import debris, fragments
+
+    run, _, _, _ = _homologous_run(tmp_path)
+    rep = debris.analyse_run(run)
+    for sn in rep["snapshots"]:
+        assert {"cloud", "back_spray", "residual_fragment", "from_positions"} <= set(sn)
+        fs = sn["fragments"]
+        full = fragments.analyse_run(run, time=sn["time"])
+        assert fs == {"count": full["count"], "largest_mass_fraction": full["largest_mass_fraction"],
+                      "power_law_slope": full["power_law"]["slope"],
+                      "total_mass": full["total_mass"], "failed_particles": 0}
+        assert fs["total_mass"] == pytest.approx(sum(f["mass"] for f in full["fragments"]))
+    # at 1 us the (expanding) sphere still fills the hole; at 2 us it and the plug have left
+    assert [sn["fragments"]["count"] for sn in rep["snapshots"]] == [1, 2]
+    assert "fragments" in rep["definitions"]

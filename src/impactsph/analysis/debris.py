@@ -55,6 +55,10 @@ group's mass lies beyond):
   from the plate normal (forward) or its reverse (backward), positive
   downrange (towards the shot's in-plane direction).
 
+Fragments (``snapshots[k]["fragments"]``; :mod:`impactsph.analysis.fragments`):
+the whole snapshot's count of fragments (connected pieces of intact material,
+full body), the largest one's mass fraction and the power-law slope of N(>m).
+
 Velocities "from positions" come from two snapshots: the same particles
 (by ``id``) at the previous snapshot and this one, (X_k - X_{k-1}) /
 (t_k - t_{k-1}) for centres of mass and edges, reported at the later time.
@@ -66,6 +70,9 @@ shadow along u (the plate particles at t = 0 whose line along u meets the
 projectile: a slanted cylinder through the plate for oblique impact).
 Masses are those of the particles (first snapshot), so the lattice's volume
 error does not enter.
+
+The impact geometry lives in :mod:`impactsph.analysis.geometry`, the pictures
+in :mod:`impactsph.analysis.debris_plot` (names re-exported here).
 """
 
 from __future__ import annotations
@@ -80,6 +87,8 @@ import numpy as np
 
 from ..io.load import RunData, load_run
 from .debris_plot import debris_figure
+from .fragments import analyse_snapshot as analyse_fragments
+from .fragments import summary as fragment_summary
 from .geometry import (  # noqa: F401  (AXES, _plate_faces: re-exported as before the split)
     AXES,
     ImpactGeometry,
@@ -475,8 +484,12 @@ def analyse_run(run_dir: str | os.PathLike | RunData, time: float | None = None,
     prev_frame = None
     prev_k = None
     for k in ks:
-        f = _frame(run[k], run.times[k], geom)
+        snap = run[k]
+        f = _frame(snap, run.times[k], geom)
         rep, fragment = _analyse_frame(f, geom, opt)
+        if "smoothing_length" in snap:  # the whole snapshot's fragments (analysis/fragments.py)
+            frep, _ = analyse_fragments(snap, deck, run.times[k], with_fragments=False)
+            rep["fragments"] = fragment_summary(frep)
         if k > 0:
             if prev_k != k - 1:
                 prev_frame = _frame(run[k - 1], run.times[k - 1], geom)
@@ -501,6 +514,10 @@ def analyse_run(run_dir: str | os.PathLike | RunData, time: float | None = None,
             "residual_fragment": "largest friends-of-friends cluster of projectile particles in "
                                  f"the cloud, linking length {opt.link:g} projectile spacings",
             "masses": "full model (quarter/half model masses times the symmetry factor)",
+            "fragments": "every particle of the snapshot: connected pieces of intact material "
+                         "(linked within the kernel support, failed particles alone; full body), "
+                         "their count, the largest one's mass fraction and the slope of "
+                         "N(>m) ~ m^slope (impactsph fragments gives the list)",
         },
         "snapshots": reports,
     }
