@@ -148,6 +148,7 @@ def _link_within(x0, x1, x2, ss, parent, coords, cell_keys, cell_start, ncell, o
     for c in range(m):
         a0 = cell_start[c]
         a1 = cell_start[c + 1]
+        ra = _find(parent, a0)  # stays this cell's root: only this loop joins it to others
         for q in range(offsets.shape[0]):
             cx = coords[c, 0] + offsets[q, 0]
             cy = coords[c, 1] + offsets[q, 1]
@@ -157,10 +158,9 @@ def _link_within(x0, x1, x2, ss, parent, coords, cell_keys, cell_start, ncell, o
             d = _cell_index((cx * n1 + cy) * n2 + cz, cell_keys, dense)
             if d < 0:
                 continue
-            ra = _find(parent, a0)
             rb = _find(parent, cell_start[d])
             if ra != rb and _cells_linked(x0, x1, x2, ss, a0, a1, cell_start[d], cell_start[d + 1]):
-                _union(parent, ra, rb)
+                ra = _union(parent, ra, rb)
 
 
 @nb.njit(cache=True)
