@@ -478,8 +478,7 @@ def find_fragments(x, h, mass, velocity, body=None, damage=None, *, kappa: float
         fx = fx / fm[:, None]
         fv = fv / fm[:, None]
     # largest first; ties by the smallest node (deterministic)
-    first_node = np.full(nf, np.iinfo(np.int64).max)
-    np.minimum.at(first_node, node_frag, np.arange(node_frag.size))
+    first_node = np.unique(node_frag, return_index=True)[1]  # fragment f's smallest node
     order = np.lexsort((first_node, -fm))
     rank = np.empty(nf, np.int64)
     rank[order] = np.arange(nf)
