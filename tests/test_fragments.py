@@ -173,20 +173,19 @@ def _mirror_full(x, m, v, planes):
     return x, m, v
 
 
-@pytest.mark.parametrize("planes", [[(0, 0.0)], [(0, 0.0), (1, -1e-3)], [(2, 1e-3), (0, 0.0),
-                                                                         (1, 0.0)]])
-def test_symmetry_planes_equal_the_mirrored_full_body(planes):
-    rng = np.random.default_rng(len(planes))
+@pytest.mark.parametrize("dim, planes", [(3, [(0, 0.0)]), (3, [(0, 0.0), (1, -1e-3)]),
+                                         (3, [(2, 1e-3), (0, 0.0), (1, 0.0)]),
+                                         (2, [(0, 0.0), (1, 0.0)]), (1, [(0, 2e-3)])])
+def test_symmetry_planes_equal_the_mirrored_full_body(dim, planes):
+    rng = np.random.default_rng(len(planes) + 10 * dim)
     n = 3000
-    lo = np.array([p for _, p in sorted(planes)] + [0.0] * 3)[:3]
-    lo = np.zeros(3)
+    lo = np.zeros(dim)
     for a, p in planes:
         lo[a] = p
-    x = lo + rng.random((n, 3)) * 12e-3
-    x[:, 2] -= 0.0
+    x = lo + rng.random((n, dim)) * 12e-3
     m = rng.uniform(1.0, 2.0, n)
-    v = rng.standard_normal((n, 3))
-    h = rng.uniform(0.7, 1.0, n) * 0.9e-3
+    v = rng.standard_normal((n, dim))
+    h = rng.uniform(0.7, 1.0, n) * 0.9e-3 * (3000 / n) ** (1 / dim) * {1: 0.01, 2: 0.12, 3: 1.0}[dim]
     damage = (rng.random(n) < 0.05).astype(float)
     fr = find_fragments(x, h, m, v, None, damage, kappa=2.0, planes=planes)
     _every_particle_once(fr, n)
