@@ -29,7 +29,9 @@ the full-body particle count (mirror images counted), the centre of mass and
 mass-weighted velocity of the full fragment (for one straddling a plane:
 the component normal to it is on the plane, resp. 0), and the mass per body
 (the deck's body names).  Sums: the fragments' masses add up to 2^p times
-the snapshot's mass, their particle counts to 2^p N.  (``debris`` treats
+the snapshot's mass, their particle counts to 2^p N.  A failed particle links
+to nothing, not even its own mirror image, so each of its 2^p images is a
+fragment of one particle.  (``debris`` treats
 quarter models the same way: masses times the symmetry factor, a cluster
 touching a plane joined to its mirror image.)
 
