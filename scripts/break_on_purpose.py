@@ -55,7 +55,7 @@ BREAKAGES = {
                "            return _drop_one_pair(self._update(x, support, n_query))\n")],
              {"src/impactsph/neighbors/amr.py": _DROP_ONE_PAIR},
              ["tests/test_neighbors.py"]),
-    "spall": ([("src/impactsph/engine.py", "p[i] < -spall_strength[material[i]]",
+    "spall": ([("src/impactsph/failure/spall.py", "p[i] < -spall_strength[material[i]]",
                 "p[i] < spall_strength[material[i]]")], {}, ["tests/test_failure.py"]),
     "halo": ([("src/impactsph/parallel/halo.py",
                "    send_counts = np.bincount(pr, minlength=nranks).astype(np.int64)\n",

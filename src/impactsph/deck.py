@@ -20,6 +20,7 @@ All quantities SI. No physics here; checks that need geometry (overlapping bodie
 body outside the kept side of every boundary) belong to setup.
 """
 
+import copy
 import difflib
 import math
 import numbers
@@ -53,6 +54,7 @@ GEOMETRIES = ("cartesian", "axisymmetric")
 SHAPE_TYPES = ("box", "sphere", "cylinder")
 EOS_TYPES = ("ideal_gas", "mie_gruneisen", "jwl")
 STRENGTH_TYPES = ("none", "elastic", "von_mises", "johnson_cook")
+FAILURE_TYPES = ("spall", "johnson_cook", "grady_kipp")
 BOUNDARY_TYPES = ("symmetry", "wall")
 AXES = ("x", "y", "z")
 SIDES = ("positive", "negative")
@@ -449,8 +451,52 @@ Strength = Annotated[
 ]
 
 
+# ---------------------------------------------------------------------------- failure
+
+
+class SpallFailure(_Model):
+    """p < -strength [Pa] -> failed for good (the same as the key ``spall_strength``)."""
+
+    type: Literal["spall"]
+    strength: Positive
+
+
+class JohnsonCookFailure(_Model):
+    """eps_f = [D1 + D2 exp(D3 sigma*)][1 + D4 ln eps_dot*][1 + D5 T*] (Johnson & Cook 1985).
+
+    The D's may be omitted for a material with ``base`` = a library metal that has sourced
+    constants (they are filled in from the library); ``eps_dot0`` [1/s] defaults to the
+    strength model's reference_strain_rate."""
+
+    type: Literal["johnson_cook"]
+    D1: Real | None = None
+    D2: Real | None = None
+    D3: Real | None = None
+    D4: Real | None = None
+    D5: Real | None = None
+    eps_dot0: Positive | None = None
+
+
+class GradyKippFailure(_Model):
+    """Weibull flaws n(eps) = k eps^m (Benz & Asphaug 1994, 1995)."""
+
+    type: Literal["grady_kipp"]
+    weibull_k: Positive
+    weibull_m: Positive
+    seed: Annotated[int, BeforeValidator(_int), _bound(">=", 0)] = 0
+
+
+Failure = Annotated[
+    Union[SpallFailure, JohnsonCookFailure, GradyKippFailure],  # noqa: UP007
+    Field(discriminator="type"),
+    _tagged("failure", FAILURE_TYPES),
+]
+
+
 class Material(_Model):
-    """A ``[materials.NAME]`` table: density [kg/m^3], specific_heat [J/(kg K)], ..."""
+    """A ``[materials.NAME]`` table: density [kg/m^3], specific_heat [J/(kg K)], ...
+
+    ``base = "LIBRARY_NAME"`` (resolved before this model, see :func:`_apply_base`)."""
 
     density: Positive
     specific_heat: Positive | None = None
@@ -459,6 +505,8 @@ class Material(_Model):
     # extension: tensile failure (hydro spall): a particle whose pressure falls below
     # -spall_strength [Pa] fails for good: no tension (p >= 0), no deviatoric stress
     spall_strength: Positive | None = None
+    # extension: failure model (impactsph.failure), damage in [0, 1]
+    failure: Failure | None = None
     source: Text | None = None
     sources: dict[str, Text] | None = None
 
@@ -474,7 +522,70 @@ class Material(_Model):
         if self.spall_strength is not None and pmin is not None and pmin > -self.spall_strength:
             raise _fail(f"is never reached: eos.pressure_min = {_num(pmin)} Pa cuts the pressure "
                         f"above -spall_strength", "spall_strength")
+        f = self.failure
+        if f is None:
+            return self
+        if self.spall_strength is not None:
+            raise _fail("give either failure or spall_strength, not both", "failure")
+        if f.type == "spall" and pmin is not None and pmin > -f.strength:
+            raise _fail(f"is never reached: eos.pressure_min = {_num(pmin)} Pa cuts the pressure "
+                        f"above -strength", "failure", "strength")
+        if f.type == "johnson_cook":
+            if self.strength.type not in ("von_mises", "johnson_cook"):
+                raise _fail(f"johnson_cook failure accumulates plastic strain: needs a von_mises or "
+                            f"johnson_cook strength model, the material has {self.strength.type!r}",
+                            "failure", "type")
+            for key in ("D1", "D2", "D3", "D4", "D5"):
+                if getattr(f, key) is None:
+                    with_constants = [n for n in _library.known_names()
+                                      if _library.failure_constants(n, "johnson_cook")]
+                    raise _fail("required key is missing (no library constants: give D1..D5, or "
+                                f"base = one of {', '.join(with_constants)})", "failure", key)
+        if f.type == "grady_kipp":
+            raise _fail("grady_kipp (Weibull flaws) is not implemented in this version; "
+                        "use johnson_cook or spall", "failure", "type")
         return self
+
+
+def _apply_base(name: str, table: Mapping) -> dict:
+    """A deck material with ``base = "LIBRARY_NAME"``: the library material with every
+    other key of the deck table overriding (a nested table such as eos, strength or
+    failure replaces that table whole, INTERFACE.md section 7). A johnson_cook failure
+    table without D's gets the library's constants for that metal. ``source``/``sources``
+    describe the result (sources of overridden keys are dropped)."""
+    base = table["base"]
+    loc = ("materials", name, "base")
+    if not isinstance(base, str):
+        raise _fail(f"must be a library material name (a string), got {_got(base)}", *loc)
+    canonical = _library.resolve_name(base)
+    if canonical is None:
+        suggestion = _library.suggest(base)
+        hint = f" (did you mean {suggestion!r}?)" if suggestion else ""
+        raise _fail(f"unknown library material {base!r}{hint}; known: "
+                    f"{', '.join(_library.known_names())}", *loc)
+    merged = _library.get_material(canonical)
+    overrides = {k: copy.deepcopy(v) for k, v in table.items() if k != "base"}
+    sources = merged.get("sources")
+    if isinstance(sources, dict) and "sources" not in overrides:
+        merged["sources"] = {k: v for k, v in sources.items() if k.split(".")[0] not in overrides}
+    if "source" not in overrides:
+        changed = f", deck overrides: {', '.join(overrides)}" if overrides else ""
+        merged["source"] = f"library {canonical}: {merged.get('source', '')}{changed}"
+    merged.update(overrides)
+    failure = merged.get("failure")
+    if isinstance(failure, Mapping) and failure.get("type") == "johnson_cook":
+        consts = _library.failure_constants(canonical, "johnson_cook")
+        if consts is not None:
+            failure = dict(failure)
+            filled = [k for k in ("D1", "D2", "D3", "D4", "D5") if k not in failure]
+            for k in filled:
+                failure[k] = consts[k]
+            merged["failure"] = failure
+            if filled and isinstance(merged.get("sources"), dict):
+                for k in filled:
+                    merged["sources"][f"failure.{k}"] = (
+                        f"{consts['sources'].get(k, '')} [library {canonical}, {consts['status']}]")
+    return merged
 
 
 # ---------------------------------------------------------------------- deck sections
@@ -649,6 +760,20 @@ class Deck(_Model):
         default_factory=list
     )
     regions: Annotated[list[Region], _array_of_tables("regions")] = Field(default_factory=list)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _bases(cls, data: Any) -> Any:
+        """``[materials.NAME] base = "LIBRARY_NAME"`` expanded before validation."""
+        if not isinstance(data, Mapping) or not isinstance(data.get("materials"), Mapping):
+            return data
+        mats = data["materials"]
+        if not any(isinstance(m, Mapping) and "base" in m for m in mats.values()):
+            return data
+        data = dict(data)
+        data["materials"] = {n: _apply_base(n, m) if isinstance(m, Mapping) and "base" in m else m
+                             for n, m in mats.items()}
+        return data
 
     @model_validator(mode="after")
     def _resolve(self) -> "Deck":
@@ -965,6 +1090,9 @@ def describe(deck: Deck, particle_counts: "list[int] | None" = None) -> str:
         )
         if mat.spall_strength is not None:
             model += f", spall at {_num(mat.spall_strength)} Pa"
+        elif mat.failure is not None:
+            model += (f", spall at {_num(mat.failure.strength)} Pa" if mat.failure.type == "spall"
+                      else f", {mat.failure.type} failure")
         count = ""
         if particle_counts is not None and i < len(particle_counts):
             count = f", {particle_counts[i]} particles"

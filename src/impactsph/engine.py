@@ -13,6 +13,13 @@ import numpy as np
 from .boundaries import GhostSet, Plane, reflect_escaped
 from .eos import compute_pressure
 from .eos.jwl import update_burn_fraction
+from .failure import (
+    FailureModels,
+    damaged_deviator,
+    damaged_pressure,
+    update_damage,
+    zero_rows_where_failed,
+)
 from .integrate import (
     apply_density_floor,
     morton_order_keys,
@@ -40,33 +47,6 @@ def _longitudinal_sound_speed(material, shear_modulus, rho, c):
     for i in nb.prange(c.shape[0]):
         g = shear_modulus[material[i]]
         c[i] = np.sqrt(c[i] * c[i] + 4.0 * g / (3.0 * rho[i]))
-
-
-@nb.njit(cache=True, parallel=True)
-def _no_tension_where_failed(p, damage):
-    """p_i <- max(p_i, 0) [Pa] where damage_i > 0 (failed particles carry no tension)."""
-    for i in nb.prange(p.shape[0]):
-        if damage[i] > 0.0 and p[i] < 0.0:
-            p[i] = 0.0
-
-
-@nb.njit(cache=True, parallel=True)
-def _zero_rows_where_failed(tensor, damage):
-    """tensor_i <- 0 where damage_i > 0: (N, 6) deviatoric stress or its rate."""
-    for i in nb.prange(tensor.shape[0]):
-        if damage[i] > 0.0:
-            for k in range(tensor.shape[1]):
-                tensor[i, k] = 0.0
-
-
-@nb.njit(cache=True, parallel=True)
-def update_failure(material, spall_strength, p, damage):
-    """Hydro tensile failure: damage_i <- 1 where p_i < -spall_strength[material_i]
-    (p (N,) [Pa] before any failure cut; spall_strength (M,) [Pa], inf: never).
-    Failure is permanent."""
-    for i in nb.prange(p.shape[0]):
-        if damage[i] == 0.0 and p[i] < -spall_strength[material[i]]:
-            damage[i] = 1.0
 
 
 @dataclass
@@ -148,7 +128,8 @@ class Solver:
         self.shear_modulus = np.where(table.strength_type != STRENGTH_NONE,
                                       table.strength_params[:, ST_SHEAR_MODULUS], 0.0)
         self.has_strength = bool(np.any(table.strength_type != STRENGTH_NONE))
-        self.has_failure = bool(np.any(np.isfinite(table.spall_strength)))
+        self.failure = FailureModels(table)
+        self.has_failure = self.failure.any
         self.use_astress = options.as_epsilon > 0.0
         self.last_rebuild_step = -1
 
@@ -204,7 +185,7 @@ class Solver:
     def equation_of_state(self, material, rho, e, burn, damage=None):
         """Pressure and the sound speed used for time steps and viscosity:
         c = sqrt(c_bulk^2 + 4 G / (3 rho)) (longitudinal speed) for solids.
-        Failed particles (``damage`` (N,) > 0) carry no tension: p >= 0."""
+        With ``damage`` (N,): no tension where D >= 1, (1 - D) x the tension where 0 < D < 1."""
         n = rho.shape[0]
         p = np.empty(n)
         c = np.empty(n)
@@ -213,7 +194,7 @@ class Solver:
         if self.has_strength:
             _longitudinal_sound_speed(material, self.shear_modulus, rho, c)
         if self.has_failure and damage is not None:
-            _no_tension_where_failed(p, damage)
+            damaged_pressure(p, damage)
         return p, c
 
     def evaluate(self, state: State, fields: dict) -> dict:
@@ -246,11 +227,18 @@ class Solver:
         use_as = self.use_astress and (self.has_strength or self._global_any(bool(np.any(p < 0.0))))
         more = {"x": x, "v": fields["v"], "mass": state.mass, "rho": rho, "p": p, "c": c, "h": h,
                 "spacing": state.spacing}
+        if self.has_strength and self.failure.partial:
+            # partly damaged particles: (1 - D) S in forces and work (the state keeps S)
+            S = damaged_deviator(S, state.damage)
         if self.has_strength:  # without strength S stays 0: no copy, a shared zero array below
             more["S"] = S
         if use_as:
-            R = np.empty((n, 6))
+            # with failure R carries the damage as a 7th column: artificial stress
+            # acts only between intact particles (compute_rates)
+            R = np.empty((n, 7 if self.has_failure else 6))
             artificial_stress(n, opt.dim, p, S, rho, opt.as_epsilon, R)
+            if self.has_failure:
+                R[:, 6] = state.damage
             more["R"] = R
         ext.update(self._extend({k: a for k, a in more.items() if k not in ext}))
         zeros6 = self._zeros6(ext["x"].shape[0])
@@ -281,9 +269,10 @@ class Solver:
             vx[held] = 0.0
         dS = np.zeros((n, 6))
         if self.has_strength:
-            stress_rates(state.material, S, L, self.table.strength_type, self.table.strength_params, dS)
+            stress_rates(state.material, fields["S"], L, self.table.strength_type,
+                         self.table.strength_params, dS)
             if self.has_failure:
-                _zero_rows_where_failed(dS, state.damage)
+                zero_rows_where_failed(dS, state.damage)
         self.timing.physics += _time.perf_counter() - t0
         return {"drho": drho, "dv": dv, "de": de, "dS": dS, "vxsph": vx, "mu_max": mu, "p": p, "c": c,
                 "rho": rho, "rho_floor": rho_floor}
@@ -408,6 +397,7 @@ class Solver:
                                           opt.h_max_factor, h1)
         else:
             h1 = old["h"]
+        ep = epr = dep = None
         if self.has_strength:
             ep = old["plastic_strain"].copy()
             epr = old["plastic_strain_rate"].copy()
@@ -417,16 +407,18 @@ class Solver:
             a["plastic_strain"] = ep
             a["plastic_strain_rate"] = epr
             a["temperature"] = temperature
+            if self.failure.johnson_cook:
+                dep = ep - old["plastic_strain"]
         p, c = self.equation_of_state(old["material"], rho1, e1, burn)
         if self.has_failure:
-            # tensile failure (material spall_strength): once p < -spall_strength the
-            # particle is failed for good, then carries no tension and no shear
+            # material failure (impactsph.failure): damage from the undamaged p and S1,
+            # then no tension / no shear where failed, (1 - D) x the tension where partly
             damage = old["damage"].copy()
-            update_failure(old["material"], self.table.spall_strength, p, damage)
-            _no_tension_where_failed(p, damage)
+            update_damage(self.failure, old["material"], p, S1, dep, epr, temperature, damage)
+            damaged_pressure(p, damage)
             if self.has_strength:  # S1 is a fresh array only with strength (else the shared zeros)
-                _zero_rows_where_failed(S1, damage)
-                _zero_rows_where_failed(rates["dS"], damage)  # also for the next predictor
+                zero_rows_where_failed(S1, damage)
+                zero_rows_where_failed(rates["dS"], damage)  # also for the next predictor
             a["damage"] = damage
         a.update(v=v1, e=e1, rho=rho1, S=S1, h=h1, burn_fraction=burn)
         for k in ("drho", "dv", "de", "dS", "vxsph"):

@@ -25,7 +25,8 @@ rho_ref, h_ref0         (N,)       reference density / smoothing length for
                                    also the base of sph.h_min_factor /
                                    h_max_factor and sph.density_min_factor
 spacing                 (N,)       initial particle spacing [m]
-damage                  (N,)       tensile failure: 0 intact, 1 failed (spall_strength)
+damage                  (N,)       material failure D in [0, 1]: 0 intact, 1 failed
+                                   (spall: 0 or 1; johnson_cook: sum d eps_p / eps_f)
 material, body          (N,) int32 material / body index
 id                      (N,) int64 stable particle id
 ======================  =========  ==========================================

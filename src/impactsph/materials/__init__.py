@@ -11,8 +11,12 @@ A material is a plain dict in exactly the form of a deck's ``[materials.NAME]`` 
      "sources": {"density": "...", "eos": "...", "strength.melt_temperature": "..."}}
 
 ``strength`` is always a table here (``{"type": "none"}`` for hydrodynamic materials).
-Library entries may have ``aliases`` (other names a deck may use); they are not part of
-the material dict. Names are case-sensitive.
+Library entries may have ``aliases`` (other names a deck may use) and
+``johnson_cook_failure`` (sourced Johnson-Cook fracture constants D1..D5 with a ``status``
+"seen"/"unverified" and per-constant ``sources``, read by :func:`failure_constants` for a
+deck material ``base = NAME`` with ``failure = {type = "johnson_cook"}``); neither is part
+of the material dict (a library material by itself has no failure model). Names are
+case-sensitive.
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ import tomllib
 from functools import lru_cache
 from importlib import resources
 
-__all__ = ["load_library", "get_material", "resolve_name", "known_names", "describe", "UNITS"]
+__all__ = ["load_library", "get_material", "resolve_name", "known_names", "describe", "UNITS",
+           "failure_constants"]
 
 #: unit of every material parameter, by key (the same in every EOS/strength table)
 UNITS: dict[str, str] = {
@@ -50,7 +55,20 @@ UNITS: dict[str, str] = {
     "reference_strain_rate": "1/s",
     "melt_temperature": "K",
     "room_temperature": "K",
+    "strength": "Pa",
+    "D1": "-",
+    "D2": "-",
+    "D3": "-",
+    "D4": "-",
+    "D5": "-",
+    "eps_dot0": "1/s",
+    "weibull_k": "1/m^3",
+    "weibull_m": "-",
+    "seed": "-",
 }
+
+
+_FAILURE_CONSTANTS: dict[str, dict[str, dict]] = {}  # canonical name -> model type -> table
 
 
 @lru_cache(maxsize=1)
@@ -62,6 +80,9 @@ def _raw_library() -> tuple[dict[str, dict], dict[str, str]]:
     aliases: dict[str, str] = {}
     for name, entry in data.items():
         entry = dict(entry)
+        jc = entry.pop("johnson_cook_failure", None)
+        if jc is not None:
+            _FAILURE_CONSTANTS.setdefault(name, {})["johnson_cook"] = jc
         for alias in entry.pop("aliases", []):
             if alias in data or alias in aliases:
                 raise RuntimeError(f"library.toml: alias {alias!r} of {name!r} is not unique")
@@ -120,6 +141,16 @@ def get_material(name: str) -> dict:
             f"unknown material {name!r}{did_you_mean}; known: {', '.join(known_names())}"
         )
     return copy.deepcopy(_raw_library()[0][canonical])
+
+
+def failure_constants(name: str, model: str) -> dict | None:
+    """The library's sourced constants of failure ``model`` for material ``name`` (canonical
+    or alias): ``{"D1": .., ..., "status": "seen"|"unverified", "sources": {"D1": ..}}``
+    (a copy), or None when the library has none."""
+    _raw_library()
+    canonical = resolve_name(name)
+    found = _FAILURE_CONSTANTS.get(canonical, {}).get(model)
+    return copy.deepcopy(found) if found is not None else None
 
 
 def aliases_of(name: str) -> list[str]:
@@ -192,6 +223,12 @@ def describe(name: str | None = None) -> str:
         for key, value in table.items():
             if key != "type":
                 lines.append(row("    ", key, value, _source_for(sources, section, key)))
+    jc = failure_constants(canonical, "johnson_cook")
+    if jc is not None:
+        lines.append(f"  johnson_cook_failure ({jc['status']}; used with base = {canonical!r} and "
+                     "failure = {type = \"johnson_cook\"}):")
+        for key in ("D1", "D2", "D3", "D4", "D5"):
+            lines.append(row("    ", key, jc[key], jc.get("sources", {}).get(key, "")))
     for key, value in sources.items():
         if key not in ("density", "specific_heat", "eos", "strength") and "." not in key:
             lines.append(f"  {key}: {value}")

@@ -42,7 +42,19 @@ Strength ids and ``strength_params`` slots
 ``density`` (M,) [kg/m^3] is the reference density rho0.
 ``specific_heat`` (M,) [J/(kg K)]: ``None`` (or missing) is stored as 0.0,
 which means "no thermal model": the temperature stays at room temperature.
-``spall_strength`` (M,) [Pa]: tensile failure threshold (``inf``: the material never fails).
+``spall_strength`` (M,) [Pa]: tensile failure threshold (``inf``: the material never fails
+by spall); set by the key ``spall_strength`` or by ``failure = {type = "spall", strength}``.
+
+Failure ids and ``failure_params`` slots (kernels in :mod:`impactsph.failure`)
+------------------------------------------------------------------------------
+``FAILURE_NONE = 0`` (no ``failure`` table and no ``spall_strength``)
+``FAILURE_SPALL = 1``  ``{"type": "spall", "strength"}`` or ``spall_strength``
+    0 ``strength`` [Pa] (also in ``spall_strength``)
+``FAILURE_JOHNSON_COOK = 2``  ``{"type": "johnson_cook", "D1", "D2", "D3", "D4", "D5", "eps_dot0"?}``
+    0-4 ``D1``..``D5`` [-], 5 ``eps_dot0`` [1/s] (default: the strength model's
+    ``reference_strain_rate``, 1/s without a Johnson-Cook strength model)
+``FAILURE_GRADY_KIPP = 3``  ``{"type": "grady_kipp", "weibull_k", "weibull_m", "seed"}``
+    0 ``weibull_k`` [1/m^3], 1 ``weibull_m`` [-], 2 ``seed`` [-]
 
 This module imports only numpy/dataclasses so that loading materials pulls in
 nothing else; the CJ point (slots 7-9) is therefore computed here by a small
@@ -71,6 +83,34 @@ STRENGTH_IDS = {
     "elastic": STRENGTH_ELASTIC,
     "von_mises": STRENGTH_VON_MISES,
     "johnson_cook": STRENGTH_JOHNSON_COOK,
+}
+
+FAILURE_NONE = 0
+FAILURE_SPALL = 1
+FAILURE_JOHNSON_COOK = 2
+FAILURE_GRADY_KIPP = 3
+FAILURE_IDS = {
+    "spall": FAILURE_SPALL,
+    "johnson_cook": FAILURE_JOHNSON_COOK,
+    "grady_kipp": FAILURE_GRADY_KIPP,
+}
+
+# failure_params slots
+FP_SPALL_STRENGTH = 0
+FJC_D1 = 0
+FJC_D2 = 1
+FJC_D3 = 2
+FJC_D4 = 3
+FJC_D5 = 4
+FJC_EPS_DOT0 = 5
+FGK_WEIBULL_K = 0
+FGK_WEIBULL_M = 1
+FGK_SEED = 2
+
+_FAILURE_KEYS = {
+    "spall": (("strength", FP_SPALL_STRENGTH),),
+    "johnson_cook": (("D1", FJC_D1), ("D2", FJC_D2), ("D3", FJC_D3), ("D4", FJC_D4), ("D5", FJC_D5)),
+    "grady_kipp": (("weibull_k", FGK_WEIBULL_K), ("weibull_m", FGK_WEIBULL_M), ("seed", FGK_SEED)),
 }
 
 # eos_params slots
@@ -146,6 +186,18 @@ class MaterialTable:
     density: np.ndarray  # (M,) float64 [kg/m^3]
     specific_heat: np.ndarray  # (M,) float64 [J/(kg K)], 0 = no thermal model
     spall_strength: np.ndarray  # (M,) float64 [Pa], inf = never fails
+    failure_type: np.ndarray | None = None  # (M,) int64, FAILURE_* ids
+    failure_params: np.ndarray | None = None  # (M, 16) float64
+
+    def __post_init__(self):
+        M = len(self.names)
+        if self.failure_type is None:
+            self.failure_type = np.where(np.isfinite(self.spall_strength), FAILURE_SPALL,
+                                         FAILURE_NONE).astype(np.int64)
+        if self.failure_params is None:
+            self.failure_params = np.zeros((M, N_PARAMS))
+            spall = self.failure_type == FAILURE_SPALL
+            self.failure_params[spall, FP_SPALL_STRENGTH] = self.spall_strength[spall]
 
     def index(self, name: str) -> int:
         """Row (material id) of a material name."""
@@ -220,6 +272,8 @@ def build_material_table(materials: dict[str, dict]) -> MaterialTable:
     density = np.zeros(M, dtype=np.float64)
     specific_heat = np.zeros(M, dtype=np.float64)
     spall_strength = np.full(M, np.inf)
+    failure_type = np.zeros(M, dtype=np.int64)
+    failure_params = np.zeros((M, N_PARAMS), dtype=np.float64)
 
     for m, name in enumerate(names):
         mat = materials[name]
@@ -233,6 +287,8 @@ def build_material_table(materials: dict[str, dict]) -> MaterialTable:
             spall_strength[m] = _number(mat["spall_strength"], f"{where}.spall_strength")
             if spall_strength[m] <= 0.0:
                 raise ValueError(f"{where}.spall_strength: must be > 0")
+            failure_type[m] = FAILURE_SPALL
+            failure_params[m, FP_SPALL_STRENGTH] = spall_strength[m]
 
         # --- EOS
         eos = mat.get("eos")
@@ -292,6 +348,12 @@ def build_material_table(materials: dict[str, dict]) -> MaterialTable:
             if sp[JC_REFERENCE_STRAIN_RATE] <= 0.0:
                 raise ValueError(f"{where}.strength.reference_strain_rate: must be > 0")
 
+        # --- failure (after strength: Johnson-Cook's eps_dot0 defaults to its reference rate)
+        failure = mat.get("failure")
+        if failure is not None:
+            _pack_failure(failure, f"{where}.failure", m, mat, strength_type, strength_params,
+                          spall_strength, failure_type, failure_params)
+
     return MaterialTable(
         names=names,
         eos_type=eos_type,
@@ -301,4 +363,38 @@ def build_material_table(materials: dict[str, dict]) -> MaterialTable:
         density=density,
         specific_heat=specific_heat,
         spall_strength=spall_strength,
+        failure_type=failure_type,
+        failure_params=failure_params,
     )
+
+
+def _pack_failure(failure, where, m, mat, strength_type, strength_params, spall_strength,
+                  failure_type, failure_params) -> None:
+    """Row m of the failure arrays from a deck ``failure`` table (ValueError naming the key)."""
+    if not isinstance(failure, dict) or "type" not in failure:
+        raise ValueError(f"{where}: expected a table with a type")
+    ftype = failure["type"]
+    if ftype not in FAILURE_IDS:
+        raise ValueError(f"{where}.type: unknown failure model {ftype!r} (known: {list(FAILURE_IDS)})")
+    if mat.get("spall_strength") is not None:
+        raise ValueError(f"{where}: give either failure or spall_strength, not both")
+    failure_type[m] = FAILURE_IDS[ftype]
+    for key, slot in _FAILURE_KEYS[ftype]:
+        if failure.get(key) is None:
+            raise ValueError(f"{where}.{key}: missing")
+        failure_params[m, slot] = _number(failure[key], f"{where}.{key}")
+    if ftype == "spall":
+        if failure_params[m, FP_SPALL_STRENGTH] <= 0.0:
+            raise ValueError(f"{where}.strength: must be > 0")
+        spall_strength[m] = failure_params[m, FP_SPALL_STRENGTH]
+    elif ftype == "johnson_cook":
+        if strength_type[m] not in (STRENGTH_VON_MISES, STRENGTH_JOHNSON_COOK):
+            raise ValueError(f"{where}.type: johnson_cook failure accumulates plastic strain: the "
+                             "material needs a von_mises or johnson_cook strength model")
+        rate0 = failure.get("eps_dot0")
+        if rate0 is None:
+            rate0 = (strength_params[m, JC_REFERENCE_STRAIN_RATE]
+                     if strength_type[m] == STRENGTH_JOHNSON_COOK else 1.0)
+        failure_params[m, FJC_EPS_DOT0] = _number(rate0, f"{where}.eps_dot0")
+        if failure_params[m, FJC_EPS_DOT0] <= 0.0:
+            raise ValueError(f"{where}.eps_dot0: must be > 0")

@@ -78,7 +78,10 @@ def _rates_row(
     ri3 = 0.0
     ri4 = 0.0
     ri5 = 0.0
-    if use_astress:
+    # R with a 7th column (the damage): artificial stress only between intact particles
+    as_mask = R.shape[1] > 6
+    astress_i = use_astress and not (as_mask and R[i, 6] != 0.0)
+    if astress_i:
         ri0 = R[i, 0]
         ri1 = R[i, 1]
         ri2 = R[i, 2]
@@ -281,7 +284,7 @@ def _rates_row(
             if DIM == 3:
                 t2 = -pi_visc
                 o2 = -half_pi
-        if use_astress:
+        if astress_i and not (as_mask and R[j, 6] != 0.0):
             dp = 0.5 * (spi + spacing[j])
             wdp = _shape(kernel, dp * hinv)
             if wdp > 0.0:
@@ -427,7 +430,7 @@ def _rates_row(
 def compute_rates(
     n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
     kernel, alpha, beta, as_n, xsph_eps, use_astress, correct_grad,
-    binv, correct_kernel, drho, dv, de, L, vxsph, mu_max,
+    binv, correct_kernel, drho, dv, de, L, vxsph, mu_max, damage=None,
 ):
     """Evaluate all rates for the first ``n_real`` particles.
 
@@ -449,9 +452,16 @@ def compute_rates(
     particle's work uses its own corrected gradient).  With correct_kernel the
     post-multiplication of correct_grad is not needed (pass False).
 
+    R may carry a 7th column, the damage (or pass ``damage`` (Nt,), ghosts
+    filled): then the artificial stress term acts only on pairs with damage 0
+    on both sides (failed or partly damaged material is not held together by
+    it); with 6 columns and no ``damage``, on every pair.
+
     Pairs of the list beyond the kernel support (the Verlet skin) are skipped
     before any kernel work.  The loop body is specialised per dimension.
     """
+    if damage is not None and use_astress:
+        R = np.ascontiguousarray(np.column_stack((R[:, :6], damage)))
     args = (n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel, alpha, beta,
             as_n, xsph_eps, use_astress, correct_grad, binv, drho, dv, de, L, vxsph, mu_max)
     if correct_kernel:  # a separate compiled loop: the plain one keeps its registers
@@ -707,7 +717,8 @@ def artificial_stress(n, dim, p, S, rho, epsilon, out):
 
     In the principal frame of sigma = -p I + S, R'_a = -epsilon sigma'_a/rho^2
     for tensile principal stresses (sigma'_a > 0), 0 otherwise; rotated back.
-    p, rho: (N,); S: (N, 6) [Pa]; out: (N, 6) [Pa m^6/kg^2].
+    p, rho: (N,); S: (N, 6) [Pa]; out: (N, 6) [Pa m^6/kg^2] (only its first 6 columns
+    are written: a 7th, the damage of ``compute_rates``, is left alone).
 
     Only the first ``dim`` rows and columns of sigma enter (in 2D the in-plane
     block, whose eigenvectors are in closed form; in 3D Jacobi rotations)."""

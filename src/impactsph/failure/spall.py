@@ -1,0 +1,15 @@
+"""Hydro tensile failure (spall): a particle fails for good the first time its
+pressure falls below -strength (material key ``spall_strength`` or
+``failure = {type = "spall", strength}``)."""
+
+import numba as nb
+
+
+@nb.njit(cache=True, parallel=True)
+def update_spall(material, spall_strength, p, damage):
+    """damage_i <- 1 where p_i < -spall_strength[material_i]
+    (p (N,) [Pa] before any failure cut; spall_strength (M,) [Pa], inf: never).
+    Failure is permanent."""
+    for i in nb.prange(p.shape[0]):
+        if damage[i] == 0.0 and p[i] < -spall_strength[material[i]]:
+            damage[i] = 1.0
