@@ -2,7 +2,7 @@
 
     python benchmarks/step_throughput.py --case hydro|solid --n N --dim D --steps K
         [--search amr|amr_loose|uniform] [--warmup W] [--density continuity|summation]
-        [--corrected-kernel] [--deck FILE.toml] [--profile]
+        [--corrected-kernel] [--failure spall|johnson_cook] [--deck FILE.toml] [--profile]
 
 Cases (both built through ``impactsph.Simulation`` from a dict deck, no outputs):
 
@@ -12,6 +12,9 @@ Cases (both built through ``impactsph.Simulation`` from a dict deck, no outputs)
 - ``solid``: an Al 2024-T351 block (library material: Mie-Gruneisen +
   Johnson-Cook, artificial stress on) of side 10 mm hitting a rigid wall at
   x = 0 with 300 m/s (about 4 GPa at the wall: plastic from the first step).
+- ``--failure johnson_cook|spall`` (solid case): the block's material becomes
+  ``base = "Al2024-T351"`` with that failure table (Johnson-Cook: the library's
+  D1..D5 for the metal; spall: strength 1 GPa), to measure what failure costs.
 - ``--deck FILE``: any deck (e.g. a peer-comparison case); ``--n`` then
   rescales every body's spacing by (N_deck / N)^(1/dim) (``--n 0``: as is).
 
@@ -106,6 +109,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skin", type=float, default=None, help="sph.neighbor_skin (Verlet skin)")
     ap.add_argument("--corrected-kernel", action="store_true",
                     help="sph.corrected_kernel_gradient = true (B^-1 grad W)")
+    ap.add_argument("--failure", choices=["spall", "johnson_cook"], default=None,
+                    help="solid case: the block's material gets this failure model")
     ap.add_argument("--deck", default=None, help="benchmark this deck instead of a built-in case")
     ap.add_argument("--label", default=None, help="free text copied into the JSON line")
     ap.add_argument("--profile", action="store_true",
@@ -131,6 +136,12 @@ def main(argv=None) -> int:
             deck.setdefault("sph", {})[key] = value
     if args.corrected_kernel:
         deck.setdefault("sph", {})["corrected_kernel_gradient"] = True
+    if args.failure:
+        failure = ({"type": "johnson_cook"} if args.failure == "johnson_cook"
+                   else {"type": "spall", "strength": 1.0e9})
+        deck["materials"] = {"al": {"base": "Al2024-T351", "failure": failure}}
+        for b in deck["bodies"]:
+            b["material"] = "al"
 
     t_setup = time.perf_counter()
     sim = Simulation.from_deck(deck)
@@ -193,6 +204,8 @@ def main(argv=None) -> int:
         "skin": sim.options.skin,
         "density": "summation" if sim.options.summation else "continuity",
         "corrected_kernel_gradient": sim.options.corrected_kernel,
+        "failure": args.failure,
+        "damaged_fraction": float(np.mean(state.damage > 0.0)),
         "seconds_total": seconds,
         "seconds_per_step": seconds / steps,
         # CPU seconds of all threads: on a shared, oversubscribed host this is
