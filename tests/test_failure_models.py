@@ -398,3 +398,133 @@ def test_resume_with_johnson_cook_damage_is_bit_identical(jc_run, tmp_path):
     proc = run_cli("run", path, "--resume", stopped, "--max-steps", STEPS, "--quiet")
     assert proc.returncode == 0, proc.stderr
     assert assert_same_state(straight, stopped) == STEPS
+
+
+# ------------------------------------------------------------- Grady-Kipp
+
+def _gk_deck(seed=7, k=1.7e20, m=6.0) -> dict:
+    """The plate impact of test_failure with a von Mises target and Weibull flaws whose
+    thresholds (about 1e-3 to 3.5e-3 in 1D) lie below the release tension's strain."""
+    from test_failure import _plate_impact
+
+    deck = _plate_impact(None, strength={"type": "von_mises", "shear_modulus": 26.0e9, "yield_stress": 0.3e9})
+    deck["sph"] = {}
+    deck["materials"]["al"]["failure"] = {"type": "grady_kipp", "weibull_k": k, "weibull_m": m, "seed": seed}
+    return deck
+
+
+def test_grady_kipp_flaws_reproducible_and_weibull():
+    from impactsph.setup import build_state
+
+    s1 = build_state(load_deck(_gk_deck()))[0]
+    s2 = build_state(load_deck(_gk_deck()))[0]
+    s3 = build_state(load_deck(_gk_deck(seed=8)))[0]
+    f1 = s1.arrays["flaw_strain"]
+    assert np.array_equal(f1, s2.arrays["flaw_strain"])  # the same seed: the same flaws
+    assert not np.array_equal(f1, s3.arrays["flaw_strain"])
+    assert np.all(np.isfinite(f1[:, 0]))  # every particle holds at least one flaw
+    for body in (0, 1):  # per body: the j-th flaw at (j / (k V))^(1/m), j = 1..F
+        rows = s1.body == body
+        n = int(rows.sum())
+        volume = float(np.sum(s1.mass[rows] / s1.rho[rows]))
+        eps = np.sort(f1[rows][np.isfinite(f1[rows])])
+        F = eps.shape[0]
+        assert F >= math.ceil(n * math.log(n))
+        j = np.arange(1, F + 1)
+        assert np.allclose(eps, (j / (1.7e20 * volume)) ** (1.0 / 6.0), rtol=1e-12)
+    # assigned by particle id, not by array order: a permuted state gives the same flaws per id
+    from impactsph.failure import assign_flaws
+    from impactsph.materials.table import build_material_table as build
+
+    table = build(load_deck(_gk_deck()).resolved_materials())
+    perm = np.random.default_rng(0).permutation(s1.n)
+    s4 = s1.copy()
+    s4.permute(perm)
+    assign_flaws(s4, table)
+    by_id = np.empty_like(f1)
+    by_id[s4.id] = s4.arrays["flaw_strain"]
+    ref = np.empty_like(f1)
+    ref[s1.id] = f1
+    assert np.array_equal(by_id, ref)
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_grady_kipp_growth_law_under_constant_stretch(dim):
+    """A uniformly stretched bar, particle by particle: uniaxial tension sigma held fixed so
+    that exactly n of each particle's flaws are active; D^(1/dim) = n c_g t / h (c_g = 0.4
+    c_l, R_s = h) until D = 1."""
+    from impactsph.failure import FailureModels, grow_grady_kipp
+
+    table = build_material_table(load_deck(_gk_deck()).resolved_materials())
+    models = FailureModels(table)
+    E = float(models.youngs[0])
+    K = 2703.0 * 5240.0**2
+    G = 26.0e9
+    assert E == pytest.approx(9 * K * G / (3 * K + G), rel=1e-12)
+    cg = float(models.crack_speed[0])
+    assert cg == pytest.approx(0.4 * math.sqrt((K + 4 * G / 3) / 2703.0), rel=1e-12)
+    nfl = 6
+    flaws = np.tile(np.array([1e-3, 1.5e-3, 2e-3, 4e-3, 5e-3, 6e-3]), (nfl, 1))  # 6 particles
+    sig = np.array([2.5e-3, 2.5e-3, 1.2e-3, 4.5e-3, 7e-3, 0.5e-3]) * E  # active: 3, 3, 1, 4, 6, 0
+    n_act = np.array([3, 3, 1, 4, 6, 0])
+    S = np.zeros((nfl, 6))
+    S[:, 0] = 2.0 / 3.0 * sig  # sigma = diag(sig, 0, 0) = -p I + S
+    S[:, 1] = S[:, 2] = -1.0 / 3.0 * sig
+    p = -sig / 3.0
+    h = np.full(nfl, 1.3e-4)
+    active = np.zeros(nfl)
+    damage = np.zeros(nfl)
+    mat = np.zeros(nfl, np.int32)
+    dt = 1.0e-11
+    t_fail = h[0] / (3 * cg)  # D = 1 for n = 3
+    steps = int(0.8 * t_fail / dt)
+    for _ in range(steps):
+        grow_grady_kipp(mat, table.failure_type, models.youngs, models.crack_speed, dim, p, S, h, flaws,
+                        active, dt, damage)
+    assert np.array_equal(active, n_act)
+    t = steps * dt
+    expected = np.minimum((n_act * cg * t / h) ** dim, 1.0)
+    assert np.allclose(damage, expected, rtol=1e-9, atol=0.0)
+    assert t / t_fail == pytest.approx(0.8, abs=1e-3)
+    assert damage[0] == pytest.approx((t / t_fail) ** dim, rel=1e-9) and damage[5] == 0.0
+    assert damage[4] == 1.0  # six flaws: failed before 0.8 t_fail(3)
+
+
+@pytest.fixture(scope="module")
+def gk_run(tmp_path_factory):
+    from runhelp import run_cli, write_deck
+
+    tmp = tmp_path_factory.mktemp("gk")
+    deck = _gk_deck()
+    deck["output"] = {"checkpoint_every": 1.0e-6}
+    path = write_deck(tmp, "gk", deck)
+    straight = tmp / "straight"
+    proc = run_cli("run", path, "--out", straight, "--max-steps", GK_STEPS, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    return path, straight
+
+
+GK_STEPS = 2200  # the release tension at the target's mid-plane: damage from step ~1900
+
+
+def test_grady_kipp_damage_in_a_run_and_resume(gk_run, tmp_path):
+    """The target fails in tension (release), not in the compressive shock; the flaws and
+    active-flaw counts are checkpointed: stopped and resumed, bit for bit."""
+    from runhelp import assert_same_state, final_state, run_cli
+
+    path, straight = gk_run
+    arrays, _ = final_state(straight)
+    d = arrays["damage"]
+    assert d.max() == 1.0
+    assert np.all(d[arrays["active_flaws"] == 0.0] == 0.0)
+    x0 = arrays["id"] * 2.0e-5 - 2.0e-3 + 1.0e-5  # initial positions (1D lattice, ids in x order)
+    assert np.all(x0[d > 0.0] > 0.0)  # only in the target, where the release waves meet
+    assert abs(np.median(x0[d > 0.0]) - 2.0e-3) < 0.4e-3  # about its mid-plane
+    assert "flaw_strain" in arrays
+    stopped = tmp_path / "stopped"
+    assert run_cli("run", path, "--out", stopped, "--max-steps", 2000, "--quiet").returncode == 0
+    mid, _ = final_state(stopped)
+    assert ((mid["damage"] > 0.0) & (mid["damage"] < 1.0)).any()  # partly damaged at the stop
+    proc = run_cli("run", path, "--resume", stopped, "--max-steps", GK_STEPS, "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert assert_same_state(straight, stopped) == GK_STEPS

@@ -442,6 +442,35 @@ def test_tensile_failure_two_ranks_equal_serial(tmp_path):
     assert np.array_equal(a["damage"], b["damage"])
 
 
+@pytest.mark.mpi
+@pytest.mark.parametrize("failure", [
+    {"type": "johnson_cook", "D1": 0.04, "D2": 0.0, "D3": 0.0, "D4": 0.0, "D5": 0.0},
+    {"type": "grady_kipp", "weibull_k": 1.0e27, "weibull_m": 6.0, "seed": 3},
+], ids=["johnson_cook", "grady_kipp"])
+def test_tensile_failure_models_two_ranks_equal_serial(tmp_path, failure):
+    """The 2D plate impact of the spall test with a failure table: partial damage (the
+    (1 - D) stress, damage through the halo for the artificial-stress pair rule) and, for
+    Grady-Kipp, the flaws (assigned by particle id) give the serial damage on 2 ranks."""
+    mat = {"density": 2703.0, "specific_heat": 885.0, "failure": failure,
+           "eos": {"type": "mie_gruneisen", "c0": 5240.0, "s": 1.4, "gamma0": 1.97},
+           "strength": {"type": "von_mises", "shear_modulus": 26.0e9, "yield_stress": 0.3e9}}
+    plates = [{"name": name, "material": "al", "spacing": 1.0e-4, "velocity": [u, 0.0],
+               "shape": {"type": "box", "min": [x0, 0.0], "max": [x1, 0.001]}}
+              for name, x0, x1, u in (("flyer", -0.001, 0.0, 500.0), ("target", 0.0, 0.002, 0.0))]
+    deck = {"title": "failure", "dimension": 2, "time": {"end": 2.0e-6}, "sph": {"neighbor_search": "amr"},
+            "output": {"every": 2.0e-6}, "materials": {"al": mat}, "bodies": plates,
+            "boundaries": [{"type": "symmetry", "axis": "y", "position": 0.0},
+                           {"type": "symmetry", "axis": "y", "position": 0.001, "side": "negative"}]}
+    path = tmp_path / "failure.toml"
+    path.write_text(tomli_w.dumps(deck))
+    a, b = _serial_and_two_ranks(path, tmp_path, steps=400)
+    d = np.asarray(b["damage"])
+    assert (d > 0.0).any()
+    if failure["type"] == "johnson_cook":
+        assert ((d > 0.0) & (d < 1.0)).any()  # partly damaged particles
+    assert np.allclose(a["damage"], b["damage"], rtol=1e-8, atol=1e-12)
+
+
 _API_SCRIPT = """
 import sys, tomllib
 import numpy as np

@@ -542,8 +542,12 @@ class Material(_Model):
                     raise _fail("required key is missing (no library constants: give D1..D5, or "
                                 f"base = one of {', '.join(with_constants)})", "failure", key)
         if f.type == "grady_kipp":
-            raise _fail("grady_kipp (Weibull flaws) is not implemented in this version; "
-                        "use johnson_cook or spall", "failure", "type")
+            if getattr(self.strength, "shear_modulus", 0.0) <= 0.0:
+                raise _fail("grady_kipp needs Young's modulus: a strength model with a shear_modulus "
+                            f"> 0, the material has {self.strength.type!r}", "failure", "type")
+            if self.eos.type != "mie_gruneisen":
+                raise _fail("grady_kipp takes the bulk modulus rho0 c0^2 of a mie_gruneisen eos, "
+                            f"the material has {self.eos.type!r}", "failure", "type")
         return self
 
 

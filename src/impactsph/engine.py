@@ -414,7 +414,13 @@ class Solver:
             # material failure (impactsph.failure): damage from the undamaged p and S1,
             # then no tension / no shear where failed, (1 - D) x the tension where partly
             damage = old["damage"].copy()
-            update_damage(self.failure, old["material"], p, S1, dep, epr, temperature, damage)
+            flaws = active = None
+            if self.failure.grady_kipp:
+                flaws = old["flaw_strain"]
+                active = old["active_flaws"].copy()
+                a["active_flaws"] = active
+            update_damage(self.failure, old["material"], p, S1, dep, epr, temperature, damage,
+                          h1, dt, flaws, active, opt.dim)
             damaged_pressure(p, damage)
             if self.has_strength:  # S1 is a fresh array only with strength (else the shared zeros)
                 zero_rows_where_failed(S1, damage)

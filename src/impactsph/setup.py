@@ -9,7 +9,7 @@ from .boundaries import Plane, kept_by_symmetry, planes_from_deck
 from .deck import DeckError
 from .eos import eos_pressure
 from .eos.jwl import lighting_times
-from .materials.table import EOS_JWL, MaterialTable, build_material_table
+from .materials.table import EOS_JWL, FAILURE_GRADY_KIPP, MaterialTable, build_material_table
 from .shapes import bounding_box, contains, lattice_points
 from .sizing import check_deck_fits
 from .state import State
@@ -138,6 +138,10 @@ def build_state(deck) -> tuple[State, MaterialTable, list[Plane], list[str]]:
     fixed = [ib for ib, body in enumerate(deck.bodies) if body.fixed]
     if fixed:  # a fixed body stays at rest whatever a region set
         state.v[np.isin(state.body, fixed)] = 0.0
+    if np.any(table.failure_type == FAILURE_GRADY_KIPP):  # Weibull flaws, by particle id
+        from .failure.grady_kipp import assign_flaws
+
+        assign_flaws(state, table)
     return state, table, planes, names
 
 

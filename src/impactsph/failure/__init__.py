@@ -7,6 +7,8 @@ key is a material's ``failure`` table, INTERFACE.md section 7):
   where p < -strength, for good.
 - ``johnson_cook`` (:mod:`.johnson_cook`; Johnson & Cook 1985): D grows by
   d eps_p / eps_f(sigma*, eps_dot_p*, T*) and the particle fails at D = 1.
+- ``grady_kipp`` (:mod:`.grady_kipp`; Benz & Asphaug 1994, 1995): Weibull flaws
+  per particle activate at their strains; D^(1/dim) grows at n_active c_g / h.
 
 What damage does (:mod:`.damage`), for every model: a fully failed particle
 (D >= 1) carries no tension (p >= 0) and no deviatoric stress (S = 0, dS = 0,
@@ -20,8 +22,9 @@ The solver (``engine.Solver``) only calls :func:`update_damage`,
 :func:`damaged_pressure` and the two deviator helpers in this order.
 """
 
-from ..materials.table import FAILURE_JOHNSON_COOK, FAILURE_NONE, FAILURE_SPALL
+from ..materials.table import FAILURE_GRADY_KIPP, FAILURE_JOHNSON_COOK, FAILURE_NONE, FAILURE_SPALL
 from .damage import damaged_deviator, damaged_pressure, zero_rows_where_failed
+from .grady_kipp import assign_flaws, elastic_constants, grow_grady_kipp
 from .johnson_cook import accumulate_johnson_cook, johnson_cook_failure_strain
 from .spall import update_spall
 
@@ -34,6 +37,8 @@ __all__ = [
     "accumulate_johnson_cook",
     "johnson_cook_failure_strain",
     "update_spall",
+    "assign_flaws",
+    "grow_grady_kipp",
 ]
 
 
@@ -46,18 +51,23 @@ class FailureModels:
         self.any = bool(ftype.size and (ftype != FAILURE_NONE).any())
         self.spall = bool((ftype == FAILURE_SPALL).any())
         self.johnson_cook = bool((ftype == FAILURE_JOHNSON_COOK).any())
+        self.grady_kipp = bool((ftype == FAILURE_GRADY_KIPP).any())
         #: models whose damage takes values strictly between 0 and 1
-        self.partial = self.johnson_cook
+        self.partial = self.johnson_cook or self.grady_kipp
+        self.youngs, self.crack_speed = elastic_constants(table)
 
 
 def update_damage(models: FailureModels, material, p, S, plastic_strain_increment,
-                  plastic_strain_rate, temperature, damage) -> None:
+                  plastic_strain_rate, temperature, damage, h=None, dt=0.0, flaw_strain=None,
+                  active_flaws=None, dim=3) -> None:
     """Advance ``damage`` (N,) in place at the end of a step.
 
     p (N,) [Pa] before any damage cut; S (N, 6) [Pa] the undamaged deviatoric
     stress after the plastic correction; plastic_strain_increment (N,) this
     step's d eps_p; plastic_strain_rate (N,) [1/s]; temperature (N,) [K].
-    The last three may be None without a strength model (no Johnson-Cook then)."""
+    The last three may be None without a strength model (no Johnson-Cook then).
+    Grady-Kipp: h (N,) [m], dt [s], the state's flaw_strain (N, K) and
+    active_flaws (N,) (updated in place), the run's dimension."""
     tab = models.table
     if models.spall:
         update_spall(material, tab.spall_strength, p, damage)
@@ -65,3 +75,6 @@ def update_damage(models: FailureModels, material, p, S, plastic_strain_incremen
         accumulate_johnson_cook(material, tab.failure_type, tab.failure_params, tab.strength_type,
                                 tab.strength_params, p, S, plastic_strain_increment,
                                 plastic_strain_rate, temperature, damage)
+    if models.grady_kipp:
+        grow_grady_kipp(material, tab.failure_type, models.youngs, models.crack_speed, dim, p, S, h,
+                        flaw_strain, active_flaws, dt, damage)

@@ -352,7 +352,7 @@ def build_material_table(materials: dict[str, dict]) -> MaterialTable:
         failure = mat.get("failure")
         if failure is not None:
             _pack_failure(failure, f"{where}.failure", m, mat, strength_type, strength_params,
-                          spall_strength, failure_type, failure_params)
+                          spall_strength, failure_type, failure_params, int(eos_type[m]))
 
     return MaterialTable(
         names=names,
@@ -369,7 +369,7 @@ def build_material_table(materials: dict[str, dict]) -> MaterialTable:
 
 
 def _pack_failure(failure, where, m, mat, strength_type, strength_params, spall_strength,
-                  failure_type, failure_params) -> None:
+                  failure_type, failure_params, eos_type_row=-1) -> None:
     """Row m of the failure arrays from a deck ``failure`` table (ValueError naming the key)."""
     if not isinstance(failure, dict) or "type" not in failure:
         raise ValueError(f"{where}: expected a table with a type")
@@ -398,3 +398,11 @@ def _pack_failure(failure, where, m, mat, strength_type, strength_params, spall_
         failure_params[m, FJC_EPS_DOT0] = _number(rate0, f"{where}.eps_dot0")
         if failure_params[m, FJC_EPS_DOT0] <= 0.0:
             raise ValueError(f"{where}.eps_dot0: must be > 0")
+    elif ftype == "grady_kipp":
+        if strength_params[m, ST_SHEAR_MODULUS] <= 0.0 or strength_type[m] == STRENGTH_NONE:
+            raise ValueError(f"{where}.type: grady_kipp needs a strength model with a shear_modulus > 0")
+        if eos_type_row != EOS_MIE_GRUNEISEN:
+            raise ValueError(f"{where}.type: grady_kipp needs a mie_gruneisen eos (K = rho0 c0^2)")
+        for key in ("weibull_k", "weibull_m"):
+            if failure_params[m, _FAILURE_KEYS["grady_kipp"][0 if key == "weibull_k" else 1][1]] <= 0.0:
+                raise ValueError(f"{where}.{key}: must be > 0")
