@@ -403,6 +403,6 @@ def _pack_failure(failure, where, m, mat, strength_type, strength_params, spall_
             raise ValueError(f"{where}.type: grady_kipp needs a strength model with a shear_modulus > 0")
         if eos_type_row != EOS_MIE_GRUNEISEN:
             raise ValueError(f"{where}.type: grady_kipp needs a mie_gruneisen eos (K = rho0 c0^2)")
-        for key in ("weibull_k", "weibull_m"):
-            if failure_params[m, _FAILURE_KEYS["grady_kipp"][0 if key == "weibull_k" else 1][1]] <= 0.0:
+        for key, slot in (("weibull_k", FGK_WEIBULL_K), ("weibull_m", FGK_WEIBULL_M)):
+            if failure_params[m, slot] <= 0.0:
                 raise ValueError(f"{where}.{key}: must be > 0")
