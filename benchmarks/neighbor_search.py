@@ -17,7 +17,7 @@ support vary by a factor S:
   (unphysical: large-r particles get S^(3/2) times more neighbours).
 
 Methods: ``auto`` (the default: AMR grid or loose tree, chosen on the grid's
-C/P; timed as the mean over 16 builds after the deciding one), ``amr`` (the paper's grid), ``amr_loose`` (the loose 2^d tree:
+C/P; timed as the mean over 64 builds after the deciding one, its probes included), ``amr`` (the paper's grid), ``amr_loose`` (the loose 2^d tree:
 each particle at the level of its own support), ``uniform``, ``ckdtree``.
 One JSON object per line per method: method, n, dim, h_spread, layout,
 build_seconds (grid / tree), query_seconds (all pairs found), total_seconds,
@@ -53,7 +53,7 @@ from impactsph.neighbors.uniform import UniformGridSearch, bin_particles, grid_g
 BALL = {1: 2.0, 2: math.pi, 3: 4.0 / 3.0 * math.pi}
 UNIFORM_MAX_CANDIDATES = 1.5e10
 CKDTREE_MAX_PAIRS = 3e8
-AUTO_BUILDS = 16
+AUTO_BUILDS = 64
 
 
 def make_points(n: int, dim: int, spread: float, layout: str, seed: int):
@@ -187,7 +187,7 @@ def run_amr_loose(x, r, args, base):
 def run_auto(x, r, args, base):
     """The default (neighbors.auto): the first build decides between the AMR grid and the
     loose tree; the time is the mean per build over the next AUTO_BUILDS builds (the
-    method's rebuilds, its probes of the AMR grid and the row sort included)."""
+    chosen method's rebuilds and its probes of the AMR grid included)."""
     dim = x.shape[1]
     n = x.shape[0]
     warm = AutoSearch(dim, alpha=args.alpha)

@@ -2,8 +2,9 @@
 
     python benchmarks/report.py OUT_DIR > tables.md
 
-Reads OUT_DIR/{throughput,neighbor_search,mpi_scaling,peers}.jsonl (any may
-be missing) and prints the tables of docs/performance.md.
+Reads OUT_DIR/{throughput,neighbor_search,neighbor_search_auto,mpi_scaling,peers}.jsonl
+(any may be missing) and prints the tables of docs/performance.md
+(neighbor_search_auto.jsonl: ``benchmarks/neighbor_search_sweep.sh``).
 """
 
 from __future__ import annotations
@@ -118,10 +119,34 @@ def peers(rows: list[dict]) -> None:
         print(f"| {code} | {prob} | {thr} | {pol} | {_g(n)} | {_g(rate)} | {_g(cpu)} |")
 
 
+def default_search(rows: list[dict]) -> None:
+    """benchmarks/neighbor_search_sweep.sh: the default (auto) against the best method."""
+    print("| layout | dim | N | h spread | auto [s] | chosen | amr [s] | amr_loose [s] | uniform [s] | "
+          "auto / best | C/N auto | neighbors/N | C/N / neighbors |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    groups: dict = {}
+    for d in rows:
+        groups.setdefault((d["layout"], d["dim"], d["n"], d["h_spread"]), {})[d["method"]] = d
+    for (layout, dim, n, spread), g in groups.items():
+        if "auto" not in g:
+            continue
+        # per build as a run uses them: amr's incremental update, the others' builds
+        t = {m: (g[m].get("update_seconds") if m == "amr" else g[m].get("total_seconds"))
+             for m in ("auto", "amr", "amr_loose", "uniform") if m in g and not g[m].get("skipped")}
+        best = min(v for m, v in t.items() if m != "auto")
+        a = g["auto"]
+        nb_ = a["neighbors_per_particle"]
+        print(f"| {layout} | {dim} | {n:,} | {_g(spread)} | {_g(t['auto'])} | {a['chosen']} | "
+              f"{_g(t.get('amr'))} | {_g(t.get('amr_loose'))} | {_g(t.get('uniform'))} | "
+              f"{t['auto'] / best:.2f} | {_g(a['candidates_per_particle'])} | {_g(nb_)} | "
+              f"{a['candidates_per_particle'] / nb_:.1f} |")
+
+
 def main(argv=None) -> int:
     out = Path((argv or sys.argv[1:])[0])
     for title, fn, name in (("Step throughput", throughput, "throughput"),
                             ("Neighbor search", neighbor_search, "neighbor_search"),
+                            ("The default search", default_search, "neighbor_search_auto"),
                             ("MPI strong scaling", mpi, "mpi_scaling"),
                             ("PySPH beside impactsph", peers, "peers")):
         rows = _lines(out / f"{name}.jsonl")

@@ -85,7 +85,7 @@ from typing import Any
 
 import numpy as np
 
-from ..io.load import RunData, load_run
+from ..io.load import RunData, load_run_for_analysis
 from .debris_plot import debris_figure
 from .fragments import analyse_snapshot as analyse_fragments
 from .fragments import summary as fragment_summary
@@ -463,12 +463,8 @@ def analyse_run(run_dir: str | os.PathLike | RunData, time: float | None = None,
     after t = 0.
     """
     opt = options or DebrisOptions()
-    run = run_dir if isinstance(run_dir, RunData) else load_run(run_dir)
-    if len(run) == 0:
-        raise FileNotFoundError(f"{run.run_dir}: no snapshots")
+    run = load_run_for_analysis(run_dir)
     deck = run.deck
-    if deck is None:
-        raise FileNotFoundError(f"{run.run_dir}: no deck.resolved.toml")
     geom = impact_geometry(deck)
     first = run[0]
     masses = plug_mass(first, geom) if run.times[0] == 0.0 else None

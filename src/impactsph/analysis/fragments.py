@@ -63,7 +63,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from ..io.load import RunData, load_run
+from ..io.load import RunData, load_run_for_analysis
 
 AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -609,12 +609,8 @@ def analyse_run(run_dir: str | os.PathLike | RunData, time: float | None = None,
                 options: FragmentOptions | None = None) -> dict[str, Any]:
     """Fragment report (JSON-ready dict) of the snapshot nearest ``time`` [s]
     (None: the last) of a run directory."""
-    run = run_dir if isinstance(run_dir, RunData) else load_run(run_dir)
-    if len(run) == 0:
-        raise FileNotFoundError(f"{run.run_dir}: no snapshots")
+    run = load_run_for_analysis(run_dir)
     deck = run.deck
-    if deck is None:
-        raise FileNotFoundError(f"{run.run_dir}: no deck.resolved.toml")
     k = len(run) - 1 if time is None else run.index_at(float(time))
     rep, _ = analyse_snapshot(run[k], deck, run.times[k], options)
     return {"run_dir": str(run.run_dir), "snapshot": str(run.files[k]), **rep}

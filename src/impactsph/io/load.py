@@ -256,3 +256,14 @@ class RunData:
 def load_run(run_dir: str | os.PathLike) -> RunData:
     """Open a run directory: snapshots (times, fields), ``.stats``, ``.summary``, ``.deck``."""
     return RunData(run_dir)
+
+
+def load_run_for_analysis(run_dir: str | os.PathLike | RunData) -> RunData:
+    """A run (directory or RunData) that has snapshots and its resolved deck, as the
+    analyses (``debris``, ``fragments``) need; FileNotFoundError naming what is missing."""
+    run = run_dir if isinstance(run_dir, RunData) else load_run(run_dir)
+    if len(run) == 0:
+        raise FileNotFoundError(f"{run.run_dir}: no snapshots")
+    if run.deck is None:
+        raise FileNotFoundError(f"{run.run_dir}: no deck.resolved.toml")
+    return run
