@@ -413,6 +413,25 @@ def _gk_deck(seed=7, k=1.7e20, m=6.0) -> dict:
     return deck
 
 
+def test_grady_kipp_on_the_library_basalt_takes_k_from_tillotson():
+    """Basalt (Tillotson EOS): K = A = 26.7 GPa (c0^2 = A / rho0), G = 22.7 GPa, so
+    E = 9 K G / (3 K + G) = 53.1 GPa and c_g = 0.4 sqrt((K + 4G/3) / rho0)."""
+    from impactsph.failure.grady_kipp import elastic_constants
+
+    deck = load_deck({"title": "basalt", "dimension": 1, "time": {"end": 1e-7},
+                      "materials": {"rock": {"base": "basalt", "failure": {
+                          "type": "grady_kipp", "weibull_k": 5e34, "weibull_m": 8.5, "seed": 3}}},
+                      "bodies": [{"name": "b", "material": "rock", "spacing": 1e-4,
+                                  "shape": {"type": "box", "min": [0.0], "max": [1e-2]}}]})
+    table = build_material_table(deck.resolved_materials())
+    k = list(deck.resolved_materials()).index("rock")
+    E, cg = (a[k:k + 1] for a in elastic_constants(table))
+    K, G, rho0 = 26.7e9, 22.7e9, 2700.0
+    assert E[0] == pytest.approx(9 * K * G / (3 * K + G), rel=1e-12)
+    assert E[0] == pytest.approx(53.1e9, rel=2e-3)
+    assert cg[0] == pytest.approx(0.4 * math.sqrt((K + 4 * G / 3) / rho0), rel=1e-12)
+
+
 def test_grady_kipp_flaws_reproducible_and_weibull():
     from impactsph.setup import build_state
 

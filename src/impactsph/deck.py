@@ -582,9 +582,9 @@ class Material(_Model):
             if getattr(self.strength, "shear_modulus", 0.0) <= 0.0:
                 raise _fail("grady_kipp needs Young's modulus: a strength model with a shear_modulus "
                             f"> 0, the material has {self.strength.type!r}", "failure", "type")
-            if self.eos.type != "mie_gruneisen":
-                raise _fail("grady_kipp takes the bulk modulus rho0 c0^2 of a mie_gruneisen eos, "
-                            f"the material has {self.eos.type!r}", "failure", "type")
+            if self.eos.type not in ("mie_gruneisen", "tillotson"):
+                raise _fail("grady_kipp takes the bulk modulus of a mie_gruneisen (rho0 c0^2) or "
+                            f"tillotson (A) eos, the material has {self.eos.type!r}", "failure", "type")
         return self
 
 

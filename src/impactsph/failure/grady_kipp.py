@@ -19,7 +19,7 @@ and migrated like every other.
 Growth (:func:`grow_grady_kipp`, each step, after the plastic correction): the local
 strain eps = sigma_1 / ((1 - D) E), sigma_1 the largest principal value of the damaged
 stress -(1 - D) p I + (1 - D) S where p < 0 (computed as the undamaged sigma_1 / E,
-the same number), E = 9 K G / (3 K + G) with K = rho0 c0^2 (Mie-Gruneisen) and G the
+the same number), E = 9 K G / (3 K + G) with K = rho0 c0^2 (Mie-Gruneisen) or A (Tillotson) and G the
 shear modulus; n_active = max(n_active, #{j: eps_j <= eps}); then
 
     d(D^(1/dim))/dt = n_active c_g / R_s,  c_g = 0.4 c_l,  c_l = sqrt((K + 4 G / 3) / rho0),
@@ -36,12 +36,14 @@ import numpy as np
 
 from ..materials.table import (
     EOS_MIE_GRUNEISEN,
+    EOS_TILLOTSON,
     FAILURE_GRADY_KIPP,
     FGK_SEED,
     FGK_WEIBULL_K,
     FGK_WEIBULL_M,
     MG_C0,
     ST_SHEAR_MODULUS,
+    TILL_A,
 )
 
 CRACK_SPEED_FRACTION = 0.4  # c_g / c_l (Benz & Asphaug 1994)
@@ -53,10 +55,15 @@ def elastic_constants(table) -> tuple[np.ndarray, np.ndarray]:
     E = np.zeros(M)
     cg = np.zeros(M)
     for m in range(M):
-        if table.failure_type[m] != FAILURE_GRADY_KIPP or table.eos_type[m] != EOS_MIE_GRUNEISEN:
+        if table.failure_type[m] != FAILURE_GRADY_KIPP:
             continue
         rho0 = table.density[m]
-        K = rho0 * table.eos_params[m, MG_C0] ** 2
+        if table.eos_type[m] == EOS_MIE_GRUNEISEN:
+            K = rho0 * table.eos_params[m, MG_C0] ** 2
+        elif table.eos_type[m] == EOS_TILLOTSON:
+            K = table.eos_params[m, TILL_A]  # dp/dmu at rho0, e = 0: c0^2 = A / rho0
+        else:
+            continue
         G = table.strength_params[m, ST_SHEAR_MODULUS]
         E[m] = 9.0 * K * G / (3.0 * K + G)
         cg[m] = CRACK_SPEED_FRACTION * math.sqrt((K + 4.0 * G / 3.0) / rho0)

@@ -454,8 +454,9 @@ def _pack_failure(failure, where, m, mat, strength_type, strength_params, spall_
     elif ftype == "grady_kipp":
         if strength_params[m, ST_SHEAR_MODULUS] <= 0.0 or strength_type[m] == STRENGTH_NONE:
             raise ValueError(f"{where}.type: grady_kipp needs a strength model with a shear_modulus > 0")
-        if eos_type_row != EOS_MIE_GRUNEISEN:
-            raise ValueError(f"{where}.type: grady_kipp needs a mie_gruneisen eos (K = rho0 c0^2)")
+        if eos_type_row not in (EOS_MIE_GRUNEISEN, EOS_TILLOTSON):
+            raise ValueError(f"{where}.type: grady_kipp needs a mie_gruneisen (K = rho0 c0^2) or "
+                             "tillotson (K = A) eos")
         for key, slot in (("weibull_k", FGK_WEIBULL_K), ("weibull_m", FGK_WEIBULL_M)):
             if failure_params[m, slot] <= 0.0:
                 raise ValueError(f"{where}.{key}: must be > 0")
