@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from impactsph.neighbors import make_search
-from impactsph.neighbors.auto import PROBE_FIRST, AutoSearch
+from impactsph.neighbors.auto import PROBE_FIRST, PROBE_MAX, AutoSearch
 from impactsph.neighbors.brute import BruteForceSearch
 
 
@@ -57,22 +57,43 @@ def test_blast_moves_to_the_loose_tree_and_candidates_fall():
     assert _rows(second) == _rows(first)
 
 
-def test_the_grid_is_tried_again_and_taken_back_when_h_relaxes():
+def test_the_grid_is_probed_and_taken_back_when_h_relaxes():
     xb, sb = _blast(40, 2)
     xl, sl = _lattice(40, 2)
     auto = AutoSearch(2)
     auto.build(xb, sb)
     assert auto.active == "loose"
-    methods = [auto.update(xl, sl).extra["auto_method"] for _ in range(PROBE_FIRST)]
-    # PROBE_FIRST - 1 loose builds, then the probe finds the grid healthy again
-    assert methods == ["amr_loose"] * (PROBE_FIRST - 1) + ["amr"]
-    assert auto.active == "amr"
-    # while still pathological, the wait doubles
+    methods = [auto.update(xl, sl).extra["auto_method"] for _ in range(PROBE_FIRST + 2)]
+    # PROBE_FIRST loose builds, the last with a probe that finds the grid healthy: back on it
+    assert methods == ["amr_loose"] * PROBE_FIRST + ["amr", "amr"]
+    assert auto.probes == 1 and auto.switches == 2
+    # while still pathological the wait doubles up to PROBE_MAX, and every list is the loose one
     auto = AutoSearch(2)
     auto.build(xb, sb)
-    seq = [auto.update(xb, sb).extra["auto_method"] for _ in range(3 * PROBE_FIRST)]
-    probes = [k for k, m in enumerate(seq) if m == "amr"]
-    assert probes == [PROBE_FIRST - 1, 3 * PROBE_FIRST - 1]
+    n = PROBE_FIRST + 2 * PROBE_FIRST + PROBE_MAX + PROBE_MAX
+    seq = [auto.update(xb, sb).extra["auto_method"] for _ in range(n)]
+    assert seq == ["amr_loose"] * n
+    assert auto.probes == 4
+
+
+def test_candidate_bound_is_a_bound_and_leaves_the_tree():
+    from impactsph.neighbors.amr import AMRGridSearch
+
+    for maker in (_lattice, _blast):
+        x, s = maker(40, 2)
+        grid = AMRGridSearch(2)
+        nl = grid.build(x, s)
+        tree = grid._tree
+        bound = grid.candidate_bound(x + 0.01, s)
+        assert grid._tree is tree
+        assert bound >= AMRGridSearch(2).build(x + 0.01, s).candidates
+        assert bound >= nl.candidates * 0.9
+    # on a lattice the bound stays far below the switching limit
+    for dim, side in ((2, 40), (3, 16)):
+        x, s = _lattice(side, dim)
+        grid = AMRGridSearch(dim)
+        nl = grid.build(x, s)
+        assert grid.candidate_bound(x, s) < 0.5 * AutoSearch(dim).ratio_limit * nl.n_pairs_directed
 
 
 def test_state_round_trip_replays_the_last_method():

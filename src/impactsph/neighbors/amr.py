@@ -1314,6 +1314,25 @@ class AMRGridSearch:
         with _threads(self._phase_threads(np.shape(x)[0])):
             return self._update(x, support, n_query)
 
+    def candidate_bound(self, x: np.ndarray, support: np.ndarray, n_query: int | None = None) -> int:
+        """The bound on the candidate count (the buckets' candidate work, >= C) of a build at
+        (x, support), from the tree, buckets and adjacency alone: no pair scan, and the
+        search's own tree is left as it was.  The default search's cheap probe."""
+        with _threads(self._phase_threads(np.shape(x)[0])):
+            x, support, n, n_query = self._check(x, support, n_query)
+            if n == 0:
+                return 0
+            saved = self._tree
+            try:
+                origin, lr = _root(x, support)
+                keys, kcap = _keys_kcap(x, support, origin, lr, self.kmax, 2.0 * self.alpha)
+                perm, kk, level, key, ls, le = _build_tree(keys, kcap, self.dim, self.kmax,
+                                                           nb.get_num_threads())
+                return self._finish(x, support, n_query, origin, lr, perm, kk, level, key,
+                                    np.append(ls, n), {}, bound_only=True)
+            finally:
+                self._tree = saved
+
     def _phase_threads(self, n: int) -> int:
         full = nb.get_num_threads()
         self._scan_threads = 1 if n < self.serial_below else full
@@ -1459,7 +1478,7 @@ class AMRGridSearch:
         return x, support, n, n_query
 
     def _finish(self, x, support, n_query, origin, lr, perm, kk, level, key, lstart, extra,
-                lists=None):
+                lists=None, bound_only=False):
         dim, kmax = self.dim, self.kmax
         t0 = time.perf_counter()
         perm2, bstart, lbstart, bleaf = _bucketize(perm, kk, lstart, level, support, dim, kmax,
@@ -1492,6 +1511,8 @@ class AMRGridSearch:
         cum = np.zeros(n + 1, np.int64)
         np.cumsum(wp, out=cum[1:])
         total = int(cum[-1])
+        if bound_only:
+            return total
         nchunk = max(8 * nb.get_num_threads(), -(-4 * total // _SCRATCH_MAX))
         pch = np.searchsorted(cum, np.arange(nchunk + 1) * (total / nchunk), side="left")
         pch[0], pch[-1] = 0, n

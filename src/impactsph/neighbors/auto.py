@@ -11,10 +11,12 @@ gradients), and has no incremental update.
 
 ``AutoSearch`` chooses on a measured, deterministic criterion: after every
 AMR build it compares C with P; above ``ratio_limit[dim]`` it moves to the
-loose tree.  On the loose tree it tries the AMR grid again after 4, 8, 16,
-... 64 builds (the wait doubles each time the grid is found still
-pathological, and returns to 4 once it is back), so a run whose h spread
-relaxes comes back to the faster grid.  The limits (``RATIO_LIMIT``) are the
+loose tree.  On the loose tree it probes the AMR grid after 4, 8, then every
+16 builds (the wait doubles each time the grid is found still pathological,
+and returns to 4 once it is back): the probe is the grid's candidate bound
+(``AMRGridSearch.candidate_bound``: tree, buckets and adjacency, no pair
+scan, about a quarter of a loose build) against the loose list's pairs, so a
+run whose h spread relaxes comes back to the faster grid at little cost.  The limits (``RATIO_LIMIT``) are the
 crossover of the two methods' times in ``benchmarks/neighbor_search.py``
 (docs/performance.md, "The default search"): the AMR grid's time per particle
 is about a + b C/N and the loose tree's about constant, and the two meet near
@@ -41,7 +43,7 @@ from .loose import LooseTreeSearch
 RATIO_LIMIT = {1: 60.0, 2: 60.0, 3: 45.0}
 #: builds on the loose tree before the AMR grid is tried again: first, largest
 PROBE_FIRST = 4
-PROBE_MAX = 64
+PROBE_MAX = 16
 
 
 class AutoSearch:
@@ -57,6 +59,8 @@ class AutoSearch:
         self.builds = {"amr": 0, "amr_loose": 0}
         self._replay = False
         self._uncounted = False
+        self._amr_current = False  # the grid's tree is that of the last build
+        self.probes = 0
         self.amr = AMRGridSearch(dim, alpha=alpha)
         self.loose = LooseTreeSearch(dim)
         self.ratio_limit = RATIO_LIMIT[dim] if ratio_limit is None else float(ratio_limit)
@@ -70,8 +74,8 @@ class AutoSearch:
         """The cells of the method that built the last list (see the methods' docs)."""
         return (self.amr if self.last == "amr" else self.loose).leaves()
 
-    def _pathological(self, nl: NeighborList) -> bool:
-        cp = np.array([float(nl.candidates), float(nl.n_pairs_directed)])
+    def _pathological(self, candidates: float, pairs: float) -> bool:
+        cp = np.array([float(candidates), float(pairs)])
         if self.reduce is not None:
             cp = np.asarray(self.reduce(cp), dtype=np.float64)
         return cp[0] > self.ratio_limit * max(cp[1], 1.0)
@@ -79,7 +83,7 @@ class AutoSearch:
     def get_state(self) -> dict:
         """The choice's state after the last build (JSON-ready; for checkpoints)."""
         return {"active": self.active, "last": self.last, "left": self._left, "wait": self._wait,
-                "switches": self.switches, "builds": dict(self.builds)}
+                "switches": self.switches, "builds": dict(self.builds), "probes": self.probes}
 
     def set_state(self, state: dict) -> None:
         """Take a checkpoint's state; the next build replays the last one's method."""
@@ -89,35 +93,41 @@ class AutoSearch:
         self._wait = int(state["wait"])
         self.switches = int(state["switches"])
         self.builds = {k: int(v) for k, v in state.get("builds", self.builds).items()}
+        self.probes = int(state.get("probes", 0))
         self._replay = True
 
     def _run(self, x, support, n_query, incremental: bool) -> NeighborList:
         if self._replay:  # the restore's build repeats the original run's last one
             self._replay = False
             self._uncounted = True
+            self._amr_current = self.last == "amr"
             return (self.amr if self.last == "amr" else self.loose).build(x, support, n_query)
         if self.active == "loose":
+            self.last = "amr_loose"
+            nl = self.loose.build(x, support, n_query)
             self._left -= 1
-            if self._left > 0:
-                self.last = "amr_loose"
-                return self.loose.build(x, support, n_query)
-            # probe the AMR grid (a full build: its tree is stale)
-            self.last = "amr"
-            nl = self.amr.build(x, support, n_query)
-            if self._pathological(nl):
-                self._wait = min(2 * self._wait, PROBE_MAX)
-                self._left = self._wait
-            else:
-                self.active = "amr"
-                self._wait = PROBE_FIRST
-                self.switches += 1
+            if self._left <= 0:
+                # probe: the AMR grid's candidate bound at these positions, without its scan
+                self.probes += 1
+                bound = self.amr.candidate_bound(x, support, n_query)
+                if self._pathological(bound, nl.n_pairs_directed):
+                    self._wait = min(2 * self._wait, PROBE_MAX)
+                    self._left = self._wait
+                else:
+                    self.active = "amr"
+                    self._wait = PROBE_FIRST
+                    self.switches += 1
             return nl
         self.last = "amr"
-        nl = self.amr.update(x, support, n_query) if incremental else self.amr.build(x, support, n_query)
-        if self._pathological(nl):
+        # the grid's tree is stale after a stay on the loose tree: a full build then
+        fresh = incremental and self._amr_current
+        nl = self.amr.update(x, support, n_query) if fresh else self.amr.build(x, support, n_query)
+        self._amr_current = True
+        if self._pathological(nl.candidates, nl.n_pairs_directed):
             self.active = "loose"
             self._left = self._wait
             self.switches += 1
+            self._amr_current = False
         return nl
 
     def _finish(self, nl: NeighborList) -> NeighborList:
