@@ -186,7 +186,7 @@ def run_amr_loose(x, r, args, base):
 
 def run_auto(x, r, args, base):
     """The default (neighbors.auto): the first build decides between the AMR grid and the
-    loose tree; the time is the mean per build over the next AUTO_BUILDS builds (the
+    loose tree; the time is the mean per build over the next --auto-builds builds (the
     chosen method's rebuilds and its probes of the AMR grid included)."""
     dim = x.shape[1]
     n = x.shape[0]
@@ -201,10 +201,11 @@ def run_auto(x, r, args, base):
     first_seconds = time.perf_counter() - t0
     methods = []
     t0 = time.perf_counter()
-    for _ in range(AUTO_BUILDS):
+    builds = args.auto_builds
+    for _ in range(builds):
         nl = search.update(x, r)
         methods.append(nl.extra["auto_method"])
-    dt = (time.perf_counter() - t0) / AUTO_BUILDS
+    dt = (time.perf_counter() - t0) / builds
     return dict(base, method="auto", total_seconds=dt, update_seconds=dt,
                 first_build_seconds=first_seconds, chosen=search.active,
                 builds_by_method={k: methods.count(k) for k in sorted(set(methods))},
@@ -264,6 +265,8 @@ def main(argv=None):
     p.add_argument("--method", default="all",
                    help="all, or a comma list of auto, amr, amr_loose, uniform, ckdtree")
     p.add_argument("--repeat", type=int, default=2)
+    p.add_argument("--auto-builds", type=int, default=AUTO_BUILDS,
+                   help="auto: builds timed after the deciding one (probes included)")
     p.add_argument("--alpha", type=float, default=1.5)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--displacement", type=float, default=0.05,
