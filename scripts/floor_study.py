@@ -32,17 +32,10 @@ CASES = {"sphere_eos": ("sphere_plate_eos_coarse.toml", 4.0e-6),
          "oblique_jc": ("oblique_cylinder_coarse.toml", 2.0e-6)}
 
 
-def _get(d, *path):
-    for k in path:
-        if not isinstance(d, dict) or k not in d:
-            return None
-        d = d[k]
-    return d
-
 
 def run_case(case: str, floor: float, workdir: Path) -> dict:
     from impactsph import Simulation
-    from impactsph.analysis.debris import analyse_run
+    from impactsph.analysis.debris import analyse_run, report_value
 
     name, end = CASES[case]
     with open(ROOT / "examples" / name, "rb") as f:
@@ -58,18 +51,18 @@ def run_case(case: str, floor: float, workdir: Path) -> dict:
     row = {"case": case, "deck": f"examples/{name}", "number_density_floor": floor,
            "end_time": end, "status": summary["status"], "steps": summary.get("steps"),
            "wall_seconds": round(wall, 1),
-           "edge_velocity": _get(last, "cloud", "edge", "velocity_from_particles"),
-           "edge_depth": _get(last, "cloud", "edge", "depth"),
-           "radial_extent": _get(last, "cloud", "radial", "extent"),
-           "com_axial_velocity": _get(last, "cloud", "center_of_mass_axial_velocity"),
-           "residual_velocity": _get(last, "residual_fragment", "axial_velocity"),
-           "residual_mass_fraction": _get(last, "residual_fragment", "mass_fraction_of_projectile"),
-           "momentum_check_error": _get(rep, "momentum_check", "relative_error"),
-           "energy_relative_change_max": _get(rep, "conservation", "energy_relative_change_max")}
+           "edge_velocity": report_value(last, "cloud", "edge", "velocity_from_particles"),
+           "edge_depth": report_value(last, "cloud", "edge", "depth"),
+           "radial_extent": report_value(last, "cloud", "radial", "extent"),
+           "com_axial_velocity": report_value(last, "cloud", "center_of_mass_axial_velocity"),
+           "residual_velocity": report_value(last, "residual_fragment", "axial_velocity"),
+           "residual_mass_fraction": report_value(last, "residual_fragment", "mass_fraction_of_projectile"),
+           "momentum_check_error": report_value(rep, "momentum_check", "relative_error"),
+           "energy_relative_change_max": report_value(rep, "conservation", "energy_relative_change_max")}
     if case.startswith("oblique"):
-        row |= {"cone_direction_deg": _get(last, "forward_cone", "direction_angle_deg"),
-                "cone_half_angle_deg": _get(last, "forward_cone", "half_angle_deg"),
-                "backward_cone_particles": _get(last, "backward_cone", "particles")}
+        row |= {"cone_direction_deg": report_value(last, "forward_cone", "direction_angle_deg"),
+                "cone_half_angle_deg": report_value(last, "forward_cone", "half_angle_deg"),
+                "backward_cone_particles": report_value(last, "backward_cone", "particles")}
     return row
 
 

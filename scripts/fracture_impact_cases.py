@@ -34,13 +34,6 @@ DECKS = {"sphere": ("sphere_plate_eos", "sphere_plate"),
          "oblique": ("oblique_cylinder_eos", "oblique_cylinder")}
 
 
-def _get(d, *path):
-    for k in path:
-        if not isinstance(d, dict) or k not in d:
-            return None
-        d = d[k]
-    return d
-
 
 def make_deck(case: str, variant: str, preset: str, end: float) -> dict:
     stem = DECKS[case][0 if variant == "eos" else 1]
@@ -63,6 +56,7 @@ def make_deck(case: str, variant: str, preset: str, end: float) -> dict:
 def run(case: str, variant: str, args) -> dict:
     from impactsph import Simulation
     from impactsph.analysis.debris import analyse_run as debris
+    from impactsph.analysis.debris import report_value
     from impactsph.analysis.fragments import analyse_run as fragments
     from impactsph.analysis.fragments import fragments_figure
     from impactsph.io import load_run, read_summary
@@ -95,17 +89,17 @@ def run(case: str, variant: str, args) -> dict:
                        default=0.0)
     return {"case": case, "variant": variant, "run_dir": str(out), "time": fr["time"],
             "status": s["status"], "steps": s["steps"], "particles": s["particles"],
-            "wall_seconds": _get(s, "wall_seconds") or _get(s, "timing", "wall_seconds"),
+            "wall_seconds": report_value(s, "wall_seconds") or report_value(s, "timing", "wall_seconds"),
             "fragments": fr["count"], "fragments_10_particles_or_more": len(big),
             "largest_mass_fraction": fr["largest_mass_fraction"],
             "power_law_slope": fr["power_law"]["slope"],
             "failed_particle_fraction": failed, "damaged_particle_fraction": damaged,
-            "edge_velocity": _get(last, "cloud", "edge", "velocity_from_particles"),
-            "edge_depth": _get(last, "cloud", "edge", "depth"),
-            "radial_extent": _get(last, "cloud", "radial", "extent"),
+            "edge_velocity": report_value(last, "cloud", "edge", "velocity_from_particles"),
+            "edge_depth": report_value(last, "cloud", "edge", "depth"),
+            "radial_extent": report_value(last, "cloud", "radial", "extent"),
             "largest_projectile_fragment_share": largest_proj / m_proj if m_proj > 0 else None,
-            "residual_fragment_mass_fraction": _get(last, "residual_fragment", "mass_fraction_of_projectile"),
-            "residual_fragment_axial_velocity": _get(last, "residual_fragment", "axial_velocity")}
+            "residual_fragment_mass_fraction": report_value(last, "residual_fragment", "mass_fraction_of_projectile"),
+            "residual_fragment_axial_velocity": report_value(last, "residual_fragment", "axial_velocity")}
 
 
 def main(argv=None) -> int:
@@ -127,12 +121,10 @@ def main(argv=None) -> int:
             print(json.dumps(row), flush=True)
             rows.append(row)
         if "jc_failure" in args.variants:
-            import subprocess
+            from impactsph.plot import plot_snapshot
 
-            subprocess.run(["impactsph", "plot", str(Path(args.root) / f"{case}_jc_failure"),
-                            "--field", "damage", "--slice", "y",
-                            "--out", str(Path(args.figures) / f"fracture_{case}_jc_failure_damage.png")],
-                           check=True)
+            print(plot_snapshot(Path(args.root) / f"{case}_jc_failure", field="damage", slice_axis="y",
+                                out=Path(args.figures) / f"fracture_{case}_jc_failure_damage.png"))
     cmd = "python scripts/fracture_impact_cases.py " + " ".join(argv or sys.argv[1:])
     atomic_write_text(Path(args.out), json.dumps({"command": cmd.strip(), "machine": "2 cores",
                                                   "runs": rows}, indent=1) + "\n")

@@ -454,6 +454,16 @@ def conservation_from_stats(stats: dict | None, geom: ImpactGeometry) -> dict[st
     }
 
 
+def report_value(report: dict, *path: str):
+    """report[path[0]][path[1]]... of a JSON-ready report, or None where a key is missing
+    (a snapshot without a cloud, a run without a momentum check)."""
+    for key in path:
+        if not isinstance(report, dict) or key not in report:
+            return None
+        report = report[key]
+    return report
+
+
 def analyse_run(run_dir: str | os.PathLike | RunData, time: float | None = None,
                 options: DebrisOptions | None = None) -> dict[str, Any]:
     """Debris-cloud report of a run directory (JSON-ready dict).
@@ -579,6 +589,7 @@ __all__ = [
     "impact_geometry",
     "plug_mass",
     "plug_selection",
+    "report_value",
     "weighted_quantile",
     "write_report",
 ]
