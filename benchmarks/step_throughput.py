@@ -2,7 +2,9 @@
 
     python benchmarks/step_throughput.py --case hydro|solid --n N --dim D --steps K
         [--search amr|amr_loose|uniform] [--warmup W] [--density continuity|summation]
-        [--corrected-kernel] [--failure spall|johnson_cook] [--deck FILE.toml] [--profile]
+        [--corrected-kernel] [--failure spall|johnson_cook|grady_kipp] [--material NAME]
+        [--pair-loop symmetric|gather]
+        [--deck FILE.toml] [--profile]
 
 Cases (both built through ``impactsph.Simulation`` from a dict deck, no outputs):
 
@@ -12,9 +14,15 @@ Cases (both built through ``impactsph.Simulation`` from a dict deck, no outputs)
 - ``solid``: an Al 2024-T351 block (library material: Mie-Gruneisen +
   Johnson-Cook, artificial stress on) of side 10 mm hitting a rigid wall at
   x = 0 with 300 m/s (about 4 GPa at the wall: plastic from the first step).
-- ``--failure johnson_cook|spall`` (solid case): the block's material becomes
-  ``base = "Al2024-T351"`` with that failure table (Johnson-Cook: the library's
-  D1..D5 for the metal; spall: strength 1 GPa), to measure what failure costs.
+- ``--failure johnson_cook|spall|grady_kipp`` (solid case): the block's material
+  becomes ``base = MATERIAL`` (``--material``, default Al2024-T351) with that
+  failure table (Johnson-Cook: the library's D1..D5 for the metal; spall:
+  strength 1 GPa; Grady-Kipp: Benz & Asphaug's basalt flaws k = 5e34 m^-3,
+  m = 8.5, seed 1; ``--weibull-k`` changes k), to measure what failure costs against the same block
+  without it (``--material`` alone).  Grady-Kipp is meant for
+  ``--material basalt`` (Tillotson + von Mises); its release from the wall
+  puts the block in tension, so flaws activate and cracks grow in the timed
+  steps.
 - ``--deck FILE``: any deck (e.g. a peer-comparison case); ``--n`` then
   rescales every body's spacing by (N_deck / N)^(1/dim) (``--n 0``: as is).
 
@@ -109,10 +117,17 @@ def main(argv=None) -> int:
     ap.add_argument("--skin", type=float, default=None, help="sph.neighbor_skin (Verlet skin)")
     ap.add_argument("--corrected-kernel", action="store_true",
                     help="sph.corrected_kernel_gradient = true (B^-1 grad W)")
-    ap.add_argument("--failure", choices=["spall", "johnson_cook"], default=None,
+    ap.add_argument("--failure", choices=["spall", "johnson_cook", "grady_kipp"], default=None,
                     help="solid case: the block's material gets this failure model")
+    ap.add_argument("--weibull-k", type=float, default=5.0e34,
+                    help="--failure grady_kipp: flaw density k [m^-3] (a tiny k: no flaw activates, "
+                         "the model's bookkeeping alone is timed)")
+    ap.add_argument("--material", default=None,
+                    help="solid case: the block's library material (default Al2024-T351)")
     ap.add_argument("--deck", default=None, help="benchmark this deck instead of a built-in case")
     ap.add_argument("--backend", choices=["cpu", "cuda"], default=None, help="sph.backend (docs/gpu.md)")
+    ap.add_argument("--pair-loop", choices=["symmetric", "gather"], default=None,
+                    help="sph.pair_loop: each pair once (the default) or from both sides")
     ap.add_argument("--label", default=None, help="free text copied into the JSON line")
     ap.add_argument("--profile", action="store_true",
                     help="also time the parts of Solver.step (adds a line 'profile' to the JSON)")
@@ -139,12 +154,19 @@ def main(argv=None) -> int:
         deck.setdefault("sph", {})["corrected_kernel_gradient"] = True
     if args.backend:
         deck.setdefault("sph", {})["backend"] = args.backend
-    if args.failure:
-        failure = ({"type": "johnson_cook"} if args.failure == "johnson_cook"
-                   else {"type": "spall", "strength": 1.0e9})
-        deck["materials"] = {"al": {"base": "Al2024-T351", "failure": failure}}
+    if args.pair_loop:
+        deck.setdefault("sph", {})["pair_loop"] = args.pair_loop
+    if args.failure or args.material:
+        table = {"base": args.material or "Al2024-T351"}
+        if args.failure == "johnson_cook":
+            table["failure"] = {"type": "johnson_cook"}
+        elif args.failure == "spall":
+            table["failure"] = {"type": "spall", "strength": 1.0e9}
+        elif args.failure == "grady_kipp":
+            table["failure"] = {"type": "grady_kipp", "weibull_k": args.weibull_k, "weibull_m": 8.5, "seed": 1}
+        deck["materials"] = {"block_material": table}
         for b in deck["bodies"]:
-            b["material"] = "al"
+            b["material"] = "block_material"
 
     t_setup = time.perf_counter()
     sim = Simulation.from_deck(deck)
@@ -210,7 +232,9 @@ def main(argv=None) -> int:
         "skin": sim.options.skin,
         "density": "summation" if sim.options.summation else "continuity",
         "corrected_kernel_gradient": sim.options.corrected_kernel,
+        "pair_loop": "symmetric" if sim.solver.colouring is not None else "gather",
         "failure": args.failure,
+        "material": args.material,
         "damaged_fraction": float(np.mean(state.damage > 0.0)),
         "seconds_total": seconds,
         "seconds_per_step": seconds / steps,
@@ -253,9 +277,11 @@ def main(argv=None) -> int:
 
 class _CallCounter:
     """Counts the calls of the engine module's neighbor-sum kernels (as the engine
-    binds them) until stop(), which puts the originals back."""
+    binds them) until stop(), which puts the originals back.  The rate sum is
+    counted as ``compute_rates`` whichever pair loop made it (the symmetric pass,
+    ``compute_rates_half``, or the gather loop)."""
 
-    NAMES = ("compute_rates", "summation_density", "kernel_gradient_correction")
+    NAMES = ("compute_rates", "compute_rates_half", "summation_density", "kernel_gradient_correction")
 
     def __init__(self):
         from impactsph import engine
@@ -275,7 +301,9 @@ class _CallCounter:
     def stop(self) -> dict[str, int]:
         for name, fn in self.original.items():
             setattr(self.engine, name, fn)
-        return dict(self.calls)
+        calls = dict(self.calls)
+        calls["compute_rates"] += calls.pop("compute_rates_half")
+        return calls
 
 
 def _threading_layer() -> str:

@@ -30,6 +30,7 @@ from .integrate import (
 from .kernels import KERNEL_IDS, KERNEL_SUPPORT
 from .materials.table import EOS_IDEAL_GAS, ST_SHEAR_MODULUS, STRENGTH_NONE, MaterialTable
 from .neighbors import NeighborList, make_search
+from .neighbors.colouring import BlockColouring, colour_blocks
 from .physics.axisymmetric import add_hoop_terms, effective_radius, planar_mass
 from .physics.rates import (
     artificial_stress,
@@ -37,6 +38,7 @@ from .physics.rates import (
     kernel_gradient_correction,
     summation_density,
 )
+from .physics.rates_half import compute_rates_half
 from .state import State
 from .strength import apply_plasticity, stress_rates
 from .strength.elastic import longitudinal_speed
@@ -85,10 +87,17 @@ class SolverOptions:
     number_density_floor: float | None = None
     #: geometry = "axisymmetric": x = (r, z), ring masses, hoop terms (physics/axisymmetric.py)
     axisymmetric: bool = False
+    #: sph.pair_loop: "symmetric" (each pair once, physics/rates_half.py) or "gather"
+    pair_loop: str = "symmetric"
 
     @property
     def kappa(self) -> float:
         return KERNEL_SUPPORT[self.kernel]
+
+    @property
+    def symmetric_pairs(self) -> bool:
+        """The CPU rates come from the symmetric pair pass (planar, plain gradient)."""
+        return self.pair_loop == "symmetric" and not self.corrected_kernel and not self.axisymmetric
 
     @classmethod
     def from_deck(cls, deck) -> SolverOptions:
@@ -112,6 +121,7 @@ class SolverOptions:
             number_density_floor=(0.0 if sph.density == "summation" else
                                   None if sph.number_density_floor is None else float(sph.number_density_floor)),
             axisymmetric=deck.geometry == "axisymmetric",
+            pair_loop=sph.pair_loop,
         )
 
 
@@ -134,6 +144,9 @@ class Solver:
         self.search = make_search(options.search, dim, **search_opts)
         self.ghosts = GhostSet(planes, 0)
         self.nlist: NeighborList | None = None
+        self.colouring: BlockColouring | None = None
+        #: the CPU rates use the symmetric pair pass (the CUDA solver has its own)
+        self.uses_symmetric_pairs = options.symmetric_pairs
         self.builds = 0
         self.builds_since_sort = 0
         self.timing = Timing()
@@ -184,6 +197,10 @@ class Solver:
             self.nlist = self.search.update(xe, se, n_query=state.n)
         else:
             self.nlist = self.search.build(xe, se, n_query=state.n)
+        # the symmetric pair pass's block colouring, a pure function of the list
+        # (None: the gather loop, by choice or for a list needing too many colours)
+        self.colouring = (colour_blocks(state.n, self.nlist.offsets, self.nlist.indices)
+                          if self.uses_symmetric_pairs else None)
         state.arrays["x_build"] = x.copy()
         state.arrays["h_build"] = h.copy()
         self.builds += 1
@@ -294,11 +311,17 @@ class Solver:
         if opt.axisymmetric:  # signed, softened radii of particles and images (r-weights)
             radius = np.empty(ext["x"].shape[0])
             effective_radius(ext["x"], ext["h"], radius)
-        compute_rates(n, ext["x"], ext["v"], ext["mass"], ext["rho"], ext["p"], ext["c"], ext["h"],
-                      S_ext, R_ext, ext["spacing"], nl.offsets, nl.indices, opt.kernel,
-                      opt.alpha, opt.beta, opt.as_n, opt.xsph, use_as,
-                      opt.corrected_gradient and not opt.corrected_kernel, binv_ext, opt.corrected_kernel,
-                      drho, dv, de, L, vx, mu, wsum, radius=radius)
+        if self.colouring is not None:  # each pair once (physics/rates_half.py)
+            compute_rates_half(n, ext["x"], ext["v"], ext["mass"], ext["rho"], ext["p"], ext["c"],
+                               ext["h"], S_ext, R_ext, ext["spacing"], nl.offsets, nl.indices,
+                               opt.kernel, opt.alpha, opt.beta, opt.as_n, opt.xsph, use_as,
+                               opt.corrected_gradient, self.colouring, drho, dv, de, L, vx, mu, wsum)
+        else:
+            compute_rates(n, ext["x"], ext["v"], ext["mass"], ext["rho"], ext["p"], ext["c"], ext["h"],
+                          S_ext, R_ext, ext["spacing"], nl.offsets, nl.indices, opt.kernel,
+                          opt.alpha, opt.beta, opt.as_n, opt.xsph, use_as,
+                          opt.corrected_gradient and not opt.corrected_kernel, binv_ext,
+                          opt.corrected_kernel, drho, dv, de, L, vx, mu, wsum, radius=radius)
         if opt.axisymmetric:  # the cylindrical divergence's hoop terms
             add_hoop_terms(n, x, fields["v"], rho, p, S if self.has_strength else zeros6, h,
                            drho, dv, de, L)

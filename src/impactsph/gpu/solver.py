@@ -115,6 +115,7 @@ class CudaSolver(Solver):
 
     def __init__(self, options, table, planes):
         super().__init__(options, table, planes)
+        self.uses_symmetric_pairs = False  # the device gathers (no block colouring)
         tab = table
         self._tab = {
             "eos_type": cuda.to_device(tab.eos_type), "eos_params": cuda.to_device(tab.eos_params),

@@ -48,6 +48,65 @@ FLAG_CORRECT_GRAD = 2
 
 
 @nb.njit(cache=True, inline="always")
+def _grad_correction(DIM, l00, l01, l02, l10, l11, l12, l20, l21, l22,
+                     b00, b01, b02, b10, b11, b12, b20, b21, b22):
+    """L <- L B^-1 (Randles & Libersky 1996; Bonet & Lok 1999): the velocity
+    gradient exact for linear fields, also where the kernel is truncated (free
+    surfaces), B = -sum_j V_j x_ij (x) grad_i W_ij.  L is returned unchanged
+    where B is near singular (det below 0.1, 0.01, 1e-4 in 1D, 2D, 3D)."""
+    if DIM == 1:
+        if b00 > 0.1:
+            l00 /= b00
+    elif DIM == 2:
+        det = b00 * b11 - b01 * b10
+        if det > 0.01:
+            c00 = b11 / det
+            c01 = -b01 / det
+            c10 = -b10 / det
+            c11 = b00 / det
+            n00 = l00 * c00 + l01 * c10
+            n01 = l00 * c01 + l01 * c11
+            n10 = l10 * c00 + l11 * c10
+            n11 = l10 * c01 + l11 * c11
+            l00 = n00
+            l01 = n01
+            l10 = n10
+            l11 = n11
+    else:
+        k00 = b11 * b22 - b12 * b21
+        k01 = b02 * b21 - b01 * b22
+        k02 = b01 * b12 - b02 * b11
+        k10 = b12 * b20 - b10 * b22
+        k11 = b00 * b22 - b02 * b20
+        k12 = b02 * b10 - b00 * b12
+        k20 = b10 * b21 - b11 * b20
+        k21 = b01 * b20 - b00 * b21
+        k22 = b00 * b11 - b01 * b10
+        det = b00 * k00 + b01 * k10 + b02 * k20
+        if det > 1.0e-4:
+            inv = 1.0 / det
+            n00 = (l00 * k00 + l01 * k10 + l02 * k20) * inv
+            n01 = (l00 * k01 + l01 * k11 + l02 * k21) * inv
+            n02 = (l00 * k02 + l01 * k12 + l02 * k22) * inv
+            n10 = (l10 * k00 + l11 * k10 + l12 * k20) * inv
+            n11 = (l10 * k01 + l11 * k11 + l12 * k21) * inv
+            n12 = (l10 * k02 + l11 * k12 + l12 * k22) * inv
+            n20 = (l20 * k00 + l21 * k10 + l22 * k20) * inv
+            n21 = (l20 * k01 + l21 * k11 + l22 * k21) * inv
+            n22 = (l20 * k02 + l21 * k12 + l22 * k22) * inv
+            l00 = n00
+            l01 = n01
+            l02 = n02
+            l10 = n10
+            l11 = n11
+            l12 = n12
+            l20 = n20
+            l21 = n21
+            l22 = n22
+    return l00, l01, l02, l10, l11, l12, l20, l21, l22
+
+
+@nb.njit(cache=True, inline="always")
 def _rates_row(
     i, DIM, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
     kernel, alpha, beta, as_n, xsph_eps, flags, rzr,
@@ -432,58 +491,9 @@ def _rates_row(
         dv[i, 2] = av2
         vxsph[i, 2] = ax2
     if correct_grad:
-        # L <- L B^-1 (Randles & Libersky 1996; Bonet & Lok 1999): the velocity
-        # gradient exact for linear fields, also where the kernel is truncated
-        # (free surfaces).  Left uncorrected where B is near singular.
-        if DIM == 1:
-            if b00 > 0.1:
-                l00 /= b00
-        elif DIM == 2:
-            det = b00 * b11 - b01 * b10
-            if det > 0.01:
-                c00 = b11 / det
-                c01 = -b01 / det
-                c10 = -b10 / det
-                c11 = b00 / det
-                n00 = l00 * c00 + l01 * c10
-                n01 = l00 * c01 + l01 * c11
-                n10 = l10 * c00 + l11 * c10
-                n11 = l10 * c01 + l11 * c11
-                l00 = n00
-                l01 = n01
-                l10 = n10
-                l11 = n11
-        else:
-            k00 = b11 * b22 - b12 * b21
-            k01 = b02 * b21 - b01 * b22
-            k02 = b01 * b12 - b02 * b11
-            k10 = b12 * b20 - b10 * b22
-            k11 = b00 * b22 - b02 * b20
-            k12 = b02 * b10 - b00 * b12
-            k20 = b10 * b21 - b11 * b20
-            k21 = b01 * b20 - b00 * b21
-            k22 = b00 * b11 - b01 * b10
-            det = b00 * k00 + b01 * k10 + b02 * k20
-            if det > 1.0e-4:
-                inv = 1.0 / det
-                n00 = (l00 * k00 + l01 * k10 + l02 * k20) * inv
-                n01 = (l00 * k01 + l01 * k11 + l02 * k21) * inv
-                n02 = (l00 * k02 + l01 * k12 + l02 * k22) * inv
-                n10 = (l10 * k00 + l11 * k10 + l12 * k20) * inv
-                n11 = (l10 * k01 + l11 * k11 + l12 * k21) * inv
-                n12 = (l10 * k02 + l11 * k12 + l12 * k22) * inv
-                n20 = (l20 * k00 + l21 * k10 + l22 * k20) * inv
-                n21 = (l20 * k01 + l21 * k11 + l22 * k21) * inv
-                n22 = (l20 * k02 + l21 * k12 + l22 * k22) * inv
-                l00 = n00
-                l01 = n01
-                l02 = n02
-                l10 = n10
-                l11 = n11
-                l12 = n12
-                l20 = n20
-                l21 = n21
-                l22 = n22
+        (l00, l01, l02, l10, l11, l12, l20, l21, l22) = _grad_correction(
+            DIM, l00, l01, l02, l10, l11, l12, l20, l21, l22,
+            b00, b01, b02, b10, b11, b12, b20, b21, b22)
     L[i, 0, 0] = l00
     L[i, 0, 1] = l01
     L[i, 0, 2] = l02
