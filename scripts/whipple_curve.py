@@ -11,7 +11,9 @@ bracket / JSC / ratio and copies the picture.
         [--png docs/figures/ballistic_limit_rz_coarse.png] [--no-scale-end-time]
 
 ``--refine F`` runs a copy of the deck with every body's spacing divided by F
-(written to OUT/deck_refine{F}.toml): the resolution check.  A rerun into the same
+(written to OUT/deck_refine{F}.toml): the resolution check; with
+``--refine-bodies projectile,bumper`` only those bodies are refined (the rear
+wall keeps its spacing).  A rerun into the same
 OUT reuses finished runs (the wall time then measures only what was run again).
 By default every run ends at the deck's end time x (deck speed / V)
 (``ballistic-limit --scale-end-time``): at 3 km/s the debris of a 4 mm projectile
@@ -35,13 +37,20 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def refined_deck(deck: Path, factor: float, dest: Path) -> Path:
+def refined_deck(deck: Path, factor: float, dest: Path, bodies: list[str] | None = None) -> Path:
+    """The deck with the spacing of ``bodies`` (default: every body) divided by factor."""
     import tomli_w
 
     data = tomllib.loads(deck.read_text())
+    names = [b["name"] for b in data["bodies"]]
+    unknown = sorted(set(bodies or []) - set(names))
+    if unknown:
+        raise SystemExit(f"--refine-bodies: no body named {', '.join(unknown)} (bodies: {', '.join(names)})")
     for body in data["bodies"]:
-        body["spacing"] = float(body["spacing"]) / factor
-    data["title"] = f"{data.get('title', deck.stem)} [spacing / {factor:g}]"
+        if bodies is None or body["name"] in bodies:
+            body["spacing"] = float(body["spacing"]) / factor
+    which = "" if bodies is None else f" of {', '.join(bodies)}"
+    data["title"] = f"{data.get('title', deck.stem)} [spacing{which} / {factor:g}]"
     dest.parent.mkdir(parents=True, exist_ok=True)
     dest.write_text(tomli_w.dumps(data))
     return dest
@@ -67,6 +76,7 @@ def summarise(out: Path, deck: Path, wall: float | None, args) -> dict:
     spacings = {b["name"]: b["spacing"] for b in deck_raw["bodies"]}
     return {"deck": os.path.relpath(deck, ROOT), "title": deck_raw.get("title"),
             "spacings": spacings, "tolerance": rep["tolerance"], "diameters": rep["diameters"],
+            "hole_rule": rep.get("hole_rule", "failed"),
             "workers": args.workers, "rows": rows,
             "sweep_wall_seconds_measured": wall,
             "sweep_wall_seconds_in_json": rep.get("wall_seconds"),
@@ -89,24 +99,31 @@ def main(argv=None) -> int:
     ap.add_argument("--tolerance", type=float, default=0.1)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--refine", type=float, default=1.0)
+    ap.add_argument("--refine-bodies", default=None,
+                    help="comma-separated body names: refine only these (default: every body)")
     ap.add_argument("--out", default=str(ROOT / "runs" / "bl_coarse"))
     ap.add_argument("--json", default=None)
     ap.add_argument("--png", default=None)
     ap.add_argument("--no-scale-end-time", dest="scale_end_time", action="store_false",
                     help="every speed runs to the deck's end time (default: scaled, "
                          "ballistic-limit --scale-end-time)")
+    ap.add_argument("--hole-rule", choices=["failed", "moved"], default="failed",
+                    help="the perforation verdict's hole rule (impactsph perforation --hole-rule)")
     ap.add_argument("--summarise-only", action="store_true")
     a = ap.parse_args(argv)
     out = Path(a.out).resolve()
     deck = Path(a.deck).resolve()
     if a.refine != 1.0:
-        deck = refined_deck(deck, a.refine, out / f"deck_refine{a.refine:g}.toml")
+        bodies = a.refine_bodies.split(",") if a.refine_bodies else None
+        tag = "" if bodies is None else "_" + "_".join(bodies)
+        deck = refined_deck(deck, a.refine, out / f"deck_refine{a.refine:g}{tag}.toml", bodies)
     wall = None
     if not a.summarise_only:
         cmd = [sys.executable, "-m", "impactsph.cli", "ballistic-limit", str(deck),
                "--projectile", a.projectile, "--rear-wall", a.rear_wall,
                "--velocities", a.velocities, "--diameters", a.diameters,
                "--tolerance", str(a.tolerance), "--workers", str(a.workers), "--out", str(out),
+               "--hole-rule", a.hole_rule,
                "--quiet"] + (["--scale-end-time"] if a.scale_end_time else [])
         t0 = time.perf_counter()
         rc = subprocess.call(cmd)

@@ -345,3 +345,28 @@ def test_example_whipple_decks():
     p, e, r0, u = bl.projectile_geometry(half, "projectile")
     assert np.allclose(p, 0.0) and np.allclose(e, [0, 0, -1])
     assert np.allclose(u, [math.sqrt(0.5), 0.0, -math.sqrt(0.5)])
+
+
+def test_hole_rule_reaches_every_run_and_a_reused_run_is_judged_again(tmp_path, monkeypatch):
+    seen = []
+
+    def runner(task):
+        seen.append(task["hole_rule"])
+        return fake_runner(task)
+
+    rep = bl.search(whipple_deck(), "projectile", "wall", [4000.0], (0.2e-3, 3e-3), tmp_path,
+                    runner=runner, hole_rule="moved")
+    assert rep["hole_rule"] == "moved" and seen and set(seen) == {"moved"}
+    # a finished run whose perforation.json was written under another rule is judged again
+    run_dir = tmp_path / "r"
+    run_dir.mkdir()
+    (run_dir / "deck.toml").write_text("x = 1\n")
+    (run_dir / "summary.json").write_text('{"status": "completed"}')
+    (run_dir / "perforation.json").write_text('{"perforated": true, "options": {"hole_rule": "failed"}}')
+    judged = []
+    monkeypatch.setattr(bl, "_judge", lambda rd, wall, rule: judged.append(rule) or {"perforated": False})
+    task = {"deck_text": "x = 1\n", "run_dir": str(run_dir), "rear_wall": "wall", "velocity": 1.0,
+            "diameter": 1.0}
+    assert bl.run_case(task)["perforated"] is True and judged == []  # same (default) rule: reused verdict
+    res = bl.run_case({**task, "hole_rule": "moved"})
+    assert res["reused"] and res["perforated"] is False and judged == ["moved"]

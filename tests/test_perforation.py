@@ -1,5 +1,6 @@
 """Rear-wall perforation (shields/perforation.py, ``impactsph perforation``) on
-hand-built walls: intact, bulged, a punched hole, a failed plug, a detached
+hand-built walls: intact, bulged, a punched hole, a failed plug (a hole under the
+default hole rule, not under "moved"), a detached
 back-face chip, a chip too small to count; each at two spacings (t/4 and t/8)
 with the same verdict; 3D with and without a symmetry plane, 2D planar, r-z."""
 
@@ -14,7 +15,7 @@ import tomli_w
 
 from impactsph.deck import load_deck
 from impactsph.io.vtk import PvdCollection, write_vtu
-from impactsph.shields.perforation import analyse_run, analyse_snapshot, wall_frame
+from impactsph.shields.perforation import PerforationOptions, analyse_run, analyse_snapshot, wall_frame
 
 T = 2.0e-3  # wall thickness [m]
 HALF = 5 * T  # half width of the wall
@@ -132,6 +133,17 @@ def test_punched_hole_diameter_within_a_spacing(case):
         # damaged but not failed (0.99): intact
         rep3 = analyse_snapshot(_snap(x, s, dim, damage=0.99 * (1 - dmg), rz=rz), deck, "wall")
         assert not rep3["perforated"]
+        # hole rule "moved": the failed plug still in place covers, the removed one does not
+        moved = PerforationOptions.for_rule("moved")
+        rep4 = analyse_snapshot(_snap(x, s, dim, damage=dmg, rz=rz), deck, "wall", moved)
+        assert not rep4["perforated"] and rep4["options"]["hole_rule"] == "moved", rep4["reason"]
+        rep5 = analyse_snapshot(_snap(x[keep], s, dim, rz=rz), deck, "wall", moved)
+        assert rep5["perforated"] and rep5["hole_diameter"] == pytest.approx(rep["hole_diameter"])
+        # the failed plug pushed out behind the back face by two thicknesses: a hole again
+        xp = x.copy()
+        xp[~keep, -1] += 2 * T * wall_frame(deck, "wall").normal[dim - 1]
+        rep6 = analyse_snapshot(_snap(xp, s, dim, damage=dmg, rz=rz), deck, "wall", moved)
+        assert rep6["perforated"] and rep6["hole_diameter"] == pytest.approx(rep["hole_diameter"])
 
 
 @pytest.mark.parametrize("case", CASES, ids=_ids)
@@ -227,4 +239,10 @@ def test_cli_json_keys_and_errors(tmp_path, capsys):
     assert json.loads(capsys.readouterr().out)["perforated"] is True
     assert main(["perforation", str(run), "--rear-wall", "nope"]) == 2
     assert "nope" in capsys.readouterr().err
+    # the same wall with the plug failed in place: a hole by default, none under "moved"
+    failed = _write_run(tmp_path / "failed", deck, _snap(x, s, 2, damage=np.where(keep, 0.0, 1.0)))
+    for rule, verdict in (("failed", True), ("moved", False)):
+        assert main(["perforation", str(failed), "--rear-wall", "wall", "--hole-rule", rule]) == 0
+        got = json.loads(capsys.readouterr().out)
+        assert got["perforated"] is verdict and got["options"]["hole_rule"] == rule
     assert main(["perforation", str(tmp_path / "none"), "--rear-wall", "wall"]) == 2

@@ -63,6 +63,9 @@ def _parser() -> argparse.ArgumentParser:
     pf.add_argument("run_dir")
     pf.add_argument("--rear-wall", required=True, metavar="NAME", help="the rear wall's body name")
     pf.add_argument("--out", default=None, help="write the JSON to this file (default: stdout)")
+    pf.add_argument("--hole-rule", choices=["failed", "moved"], default="failed",
+                    help="failed wall material (damage 1) leaves a hole (default), or only "
+                         "wall material that has moved out of the wall's slab does (moved)")
     bl = sub.add_parser("ballistic-limit",
                         help="critical projectile diameter against speed, by bisection over runs")
     bl.add_argument("deck")
@@ -79,6 +82,8 @@ def _parser() -> argparse.ArgumentParser:
     bl.add_argument("--scale-end-time", action="store_true",
                     help="end each run at the deck's end time x (deck speed / V): the same "
                          "distance travelled at every speed")
+    bl.add_argument("--hole-rule", choices=["failed", "moved"], default="failed",
+                    help="the perforation verdict's hole rule (impactsph perforation --hole-rule)")
     bl.add_argument("--quiet", action="store_true", help="no progress display")
     return p
 
@@ -314,7 +319,7 @@ def cmd_fragments(args) -> int:
 def cmd_perforation(args) -> int:
     import json
 
-    from .shields.perforation import analyse_run, write_report
+    from .shields.perforation import PerforationOptions, analyse_run, write_report
 
     run_dir = Path(args.run_dir)
     if not (run_dir / "snapshots.pvd").exists():
@@ -323,7 +328,7 @@ def cmd_perforation(args) -> int:
     if problem:
         return _input_error(problem)
     try:
-        report = analyse_run(run_dir, args.rear_wall)
+        report = analyse_run(run_dir, args.rear_wall, PerforationOptions.for_rule(args.hole_rule))
     except (KeyError, ValueError, FileNotFoundError) as err:
         return _input_error(f"perforation: {str(err).strip(chr(34) + chr(39))}")
     if args.out is None:
@@ -383,7 +388,7 @@ def cmd_ballistic_limit(args) -> int:
             report = bl.search(deck, args.projectile, args.rear_wall, velocities, (dmin, dmax),
                                out, tolerance=args.tolerance, executor=executor,
                                progress=not args.quiet, wall_yield=args.wall_yield,
-                               scale_end_time=args.scale_end_time)
+                               scale_end_time=args.scale_end_time, hole_rule=args.hole_rule)
         except DeckError as err:  # e.g. a diameter whose sphere the deck cannot hold
             return _input_error(f"ballistic-limit: a run's deck: {err}")
         if not args.quiet:

@@ -164,10 +164,10 @@ def _simulate(deck_path: Path, run_dir: Path) -> dict:
     return sim.run()
 
 
-def _judge(run_dir: Path, rear_wall: str) -> dict:
-    from .perforation import analyse_run, write_report
+def _judge(run_dir: Path, rear_wall: str, hole_rule: str = "failed") -> dict:
+    from .perforation import PerforationOptions, analyse_run, write_report
 
-    rep = analyse_run(run_dir, rear_wall)
+    rep = analyse_run(run_dir, rear_wall, PerforationOptions.for_rule(hole_rule))
     write_report(rep, run_dir / "perforation.json")
     return rep
 
@@ -187,13 +187,16 @@ def run_case(task: dict) -> dict:
     "reused", "status", "hole_diameter", "detached_spall_mass", "reason"}."""
     run_dir = Path(task["run_dir"])
     text = task["deck_text"]
+    rule = task.get("hole_rule", "failed")
     reused = _finished(run_dir, text)
     if reused:
         status = "completed"
         try:
             rep = json.loads((run_dir / "perforation.json").read_text())
+            if rep.get("options", {}).get("hole_rule", "failed") != rule:
+                rep = _judge(run_dir, task["rear_wall"], rule)  # judged under another rule
         except (OSError, ValueError):
-            rep = _judge(run_dir, task["rear_wall"])
+            rep = _judge(run_dir, task["rear_wall"], rule)
     else:
         run_dir.mkdir(parents=True, exist_ok=True)
         (run_dir / "summary.json").unlink(missing_ok=True)
@@ -202,7 +205,7 @@ def run_case(task: dict) -> dict:
         atomic_write_text(run_dir / "deck.toml", text)
         summary = _simulate(run_dir / "deck.toml", run_dir)
         status = summary.get("status")
-        rep = _judge(run_dir, task["rear_wall"])
+        rep = _judge(run_dir, task["rear_wall"], rule)
     return {"velocity": task["velocity"], "diameter": task["diameter"],
             "perforated": bool(rep["perforated"]), "run_dir": str(run_dir), "reused": reused,
             "status": status, "hole_diameter": rep.get("hole_diameter"),
@@ -294,10 +297,11 @@ def search(deck: dict, projectile: str, rear_wall: str, velocities: list[float],
            diameters: tuple[float, float], out_dir: str | os.PathLike, tolerance: float = 0.1,
            executor=None, runner: Callable[[dict], dict] | None = None,
            progress: bool = False, wall_yield: float | None = None,
-           scale_end_time: bool = False) -> dict[str, Any]:
+           scale_end_time: bool = False, hole_rule: str = "failed") -> dict[str, Any]:
     """The ballistic-limit sweep (module docstring) of a raw deck dict; returns the
     JSON-ready report and writes it with the picture into ``out_dir``.
-    ``scale_end_time``: see :func:`case_deck`."""
+    ``scale_end_time``: see :func:`case_deck`; ``hole_rule``: the perforation
+    verdict's (``PerforationOptions.for_rule``)."""
     import tomli_w
 
     t0 = time.perf_counter()
@@ -317,7 +321,8 @@ def search(deck: dict, projectile: str, rear_wall: str, velocities: list[float],
             text = tomli_w.dumps(case_deck(deck, projectile, s.velocity, d,
                                            scale_end_time=scale_end_time))
             task = {"deck_text": text, "run_dir": str(out / run_name(s.velocity, d)),
-                    "rear_wall": rear_wall, "velocity": s.velocity, "diameter": d}
+                    "rear_wall": rear_wall, "velocity": s.velocity, "diameter": d,
+                    "hole_rule": hole_rule}
             pending[ex.submit(runner, task)] = (k, d)
 
     try:
@@ -347,6 +352,7 @@ def search(deck: dict, projectile: str, rear_wall: str, velocities: list[float],
         "diameters": [dmin, dmax],
         "projectile": projectile,
         "rear_wall": rear_wall,
+        "hole_rule": hole_rule,
         "run_count": len(runs),
         "reused_runs": sum(1 for r in runs if r.get("reused")),
         "scale_end_time": scale_end_time,

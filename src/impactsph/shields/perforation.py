@@ -14,6 +14,12 @@ the normal n points away from the threat (the moving bodies' initial
 centres), the front and back faces are x . n = front, back (t_w = back -
 front); the wall's footprint is the shape's extent in the plane across n.
 
+Hole rules (``PerforationOptions.hole_rule``, ``--hole-rule``): "failed" (the
+default) counts failed wall particles (damage 1) as open; "moved" lets failed
+wall particles still inside the wall's original slab (within one wall spacing
+of its faces) cover too, so that a hole is where the wall material has moved
+away (a plug that failed in place is not a hole; one pushed out is).
+
 The wall's pieces: the connected pieces of the rear wall's intact particles
 (damage < ``damage_threshold`` = 1) under the linking rule of
 analysis/fragments.py (|x_i - x_j| < kappa (h_i + h_j) / 2; symmetry planes
@@ -73,6 +79,8 @@ from ..analysis.geometry import _pad3, _plate_faces, _shape_center
 from ..io.load import RunData, load_run_for_analysis
 
 AXES = {"x": 0, "y": 1, "z": 2}
+#: how failed wall particles count in the hole test (PerforationOptions.for_rule)
+HOLE_RULES = ("failed", "moved")
 
 
 @dataclass
@@ -85,6 +93,19 @@ class PerforationOptions:
     edge_fraction: float = 0.1  # the footprint's outer band ignored, x its smallest width
     spall_fraction: float = 0.1  # spall threshold / m_ref
     damage_threshold: float = 1.0  # failed: damage >= this
+    #: "failed": failed wall particles never cover a hole cell; "moved": failed wall
+    #: particles still inside the wall's original slab (within one wall spacing of
+    #: its faces) cover, so a hole is where the wall material has moved away
+    hole_rule: str = "failed"
+
+    def __post_init__(self):
+        if self.hole_rule not in HOLE_RULES:
+            raise ValueError(f"hole rule {self.hole_rule!r}: one of {', '.join(HOLE_RULES)}")
+
+    @classmethod
+    def for_rule(cls, hole_rule: str) -> PerforationOptions:
+        """The default options with the named hole rule."""
+        return cls(hole_rule=hole_rule)
 
 
 @dataclass
@@ -275,8 +296,12 @@ def analyse_snapshot(snap: dict, deck: dict, rear_wall: str,
     inside = _inside_footprint(p3, fr_) & kept
     outside = kept & ~inside  # beyond the free outer edge (mirror sides are not edges)
     covered = np.zeros(u.shape[0], bool)
-    if main.size:
-        imgs = _reflections(x3[main], fr_.planes)
+    cover = main
+    if opt.hole_rule == "moved":  # failed wall material still in the wall's slab covers too
+        in_slab = failed & (depth >= fr_.front - s) & (depth <= fr_.back + s)
+        cover = np.union1d(main, np.flatnonzero(in_slab))
+    if cover.size:
+        imgs = _reflections(x3[cover], fr_.planes)
         pu = np.stack([imgs @ e for e in fr_.axes], axis=1)
         dist, _ = cKDTree(pu).query(u[inside], distance_upper_bound=r_c * (1 + 1e-9))
         covered[np.flatnonzero(inside)] = np.isfinite(dist)
