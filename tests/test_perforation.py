@@ -15,7 +15,12 @@ import tomli_w
 
 from impactsph.deck import load_deck
 from impactsph.io.vtk import PvdCollection, write_vtu
-from impactsph.shields.perforation import PerforationOptions, analyse_run, analyse_snapshot, wall_frame
+from impactsph.shields.perforation import (
+    PerforationOptions,
+    analyse_run,
+    analyse_snapshot,
+    wall_frame,
+)
 
 T = 2.0e-3  # wall thickness [m]
 HALF = 5 * T  # half width of the wall

@@ -51,7 +51,7 @@ KERNELS = ("cubic_spline", "quintic_spline", "gaussian")
 DENSITY_METHODS = ("continuity", "summation")
 NEIGHBOR_SEARCHES = ("auto", "amr", "amr_loose", "uniform", "brute")
 BACKENDS = ("cpu", "cuda")
-PAIR_LOOPS = ("symmetric", "gather")
+PAIR_LOOPS = ("gather", "symmetric")
 GEOMETRIES = ("cartesian", "axisymmetric")
 SHAPE_TYPES = ("box", "sphere", "cylinder")
 EOS_TYPES = ("ideal_gas", "mie_gruneisen", "jwl", "tillotson")
@@ -683,11 +683,11 @@ class Sph(_Model):
     # extension (INTERFACE.md sec. 7): where the step runs; "cuda": one NVIDIA GPU
     # through numba-cuda (impactsph.gpu, docs/gpu.md)
     backend: Annotated[Literal["cpu", "cuda"], _choice("backend", BACKENDS)] = "cpu"
-    # extension: the CPU pair loop; "symmetric" (default) evaluates each pair once
-    # (physics/rates_half.py), "gather" each pair from both sides (physics/rates.py,
-    # the oracle); the same equations, results equal to round-off.  The corrected
-    # kernel gradient and r-z always use the gather loop.
-    pair_loop: Annotated[Literal["symmetric", "gather"], _choice("pair loop", PAIR_LOOPS)] = "symmetric"
+    # extension: the CPU pair loop; "gather" (default) evaluates each pair from both
+    # sides (physics/rates.py), "symmetric" each pair once (physics/rates_half.py,
+    # measured no faster on 2 threads: docs/performance.md); the same equations,
+    # results equal to round-off.  The corrected kernel gradient and r-z always gather.
+    pair_loop: Annotated[Literal["gather", "symmetric"], _choice("pair loop", PAIR_LOOPS)] = "gather"
 
     @model_validator(mode="after")
     def _options_that_apply(self) -> "Sph":

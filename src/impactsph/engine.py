@@ -87,8 +87,9 @@ class SolverOptions:
     number_density_floor: float | None = None
     #: geometry = "axisymmetric": x = (r, z), ring masses, hoop terms (physics/axisymmetric.py)
     axisymmetric: bool = False
-    #: sph.pair_loop: "symmetric" (each pair once, physics/rates_half.py) or "gather"
-    pair_loop: str = "symmetric"
+    #: sph.pair_loop: "gather" (each pair from both sides) or "symmetric" (each pair
+    #: once, physics/rates_half.py)
+    pair_loop: str = "gather"
 
     @property
     def kappa(self) -> float:

@@ -48,6 +48,48 @@ FLAG_CORRECT_GRAD = 2
 
 
 @nb.njit(cache=True, inline="always")
+def _outer_sub(DIM, s, a0, a1, a2, g0, g1, g2, m00, m01, m02, m10, m11, m12, m20, m21, m22):
+    """M - s a (x) g for the first DIM components (the pair term of L and B)."""
+    sa0 = s * a0
+    m00 -= sa0 * g0
+    if DIM >= 2:
+        sa1 = s * a1
+        m01 -= sa0 * g1
+        m10 -= sa1 * g0
+        m11 -= sa1 * g1
+    if DIM == 3:
+        sa2 = s * a2
+        m02 -= sa0 * g2
+        m12 -= sa1 * g2
+        m20 -= sa2 * g0
+        m21 -= sa2 * g1
+        m22 -= sa2 * g2
+    return m00, m01, m02, m10, m11, m12, m20, m21, m22
+
+
+@nb.njit(cache=True, inline="always")
+def _voigt_dot(DIM, t0, t1, t2, t3, t4, t5, g0, g1, g2):
+    """T . g for a symmetric tensor in Voigt order (xx yy zz xy yz zx)."""
+    if DIM == 1:
+        return t0 * g0, 0.0, 0.0
+    if DIM == 2:
+        return t0 * g0 + t3 * g1, t3 * g0 + t1 * g1, 0.0
+    return t0 * g0 + t3 * g1 + t5 * g2, t3 * g0 + t1 * g1 + t4 * g2, t5 * g0 + t4 * g1 + t2 * g2
+
+
+@nb.njit(cache=True, inline="always")
+def _monaghan_pi(hij, vdotx, r2, rhoi, rhoj, ci, cj, alpha, beta):
+    """Monaghan's Pi_ij (1992 eq. 4.1) and -mu_ij for an approaching pair
+    (v_ij . x_ij < 0); (0, 0) otherwise."""
+    if vdotx < 0.0:
+        mu = hij * vdotx / (r2 + 0.01 * hij * hij)
+        rho_ij = 0.5 * (rhoi + rhoj)
+        c_ij = 0.5 * (ci + cj)
+        return (-alpha * c_ij * mu + beta * mu * mu) / rho_ij, -mu
+    return 0.0, 0.0
+
+
+@nb.njit(cache=True, inline="always")
 def _grad_correction(DIM, l00, l01, l02, l10, l11, l12, l20, l21, l22,
                      b00, b01, b02, b10, b11, b12, b20, b21, b22):
     """L <- L B^-1 (Randles & Libersky 1996; Bonet & Lok 1999): the velocity
@@ -306,46 +348,17 @@ def _rates_row(
             acc_rho += mj * (rzr[j] * inv_ri) * vdotgrad  # signed: the ring density is odd in r
         else:
             acc_rho += mj * vdotgrad
-        # velocity gradient L = -sum_j V_j v_ij (x) grad W
+        # velocity gradient L = -sum_j V_j v_ij (x) grad W (and B = -sum_j V_j x_ij (x) grad W)
         volj = coef[j, 7]
-        vw0 = volj * w0
-        l00 -= vw0 * gi0
-        if DIM >= 2:
-            vw1 = volj * w1
-            l01 -= vw0 * gi1
-            l10 -= vw1 * gi0
-            l11 -= vw1 * gi1
-        if DIM == 3:
-            vw2 = volj * w2
-            l02 -= vw0 * gi2
-            l12 -= vw1 * gi2
-            l20 -= vw2 * gi0
-            l21 -= vw2 * gi1
-            l22 -= vw2 * gi2
+        l00, l01, l02, l10, l11, l12, l20, l21, l22 = _outer_sub(
+            DIM, volj, w0, w1, w2, gi0, gi1, gi2, l00, l01, l02, l10, l11, l12, l20, l21, l22)
         if correct_grad:
-            vd0 = volj * d0
-            b00 -= vd0 * g0
-            if DIM >= 2:
-                vd1 = volj * d1
-                b01 -= vd0 * g1
-                b10 -= vd1 * g0
-                b11 -= vd1 * g1
-            if DIM == 3:
-                vd2 = volj * d2
-                b02 -= vd0 * g2
-                b12 -= vd1 * g2
-                b20 -= vd2 * g0
-                b21 -= vd2 * g1
-                b22 -= vd2 * g2
+            b00, b01, b02, b10, b11, b12, b20, b21, b22 = _outer_sub(
+                DIM, volj, d0, d1, d2, g0, g1, g2, b00, b01, b02, b10, b11, b12, b20, b21, b22)
         # artificial viscosity
-        pi_visc = 0.0
-        if vdotx < 0.0:
-            mu = hij * vdotx / (r2 + 0.01 * hij * hij)
-            rho_ij = 0.5 * (rhoi + rhoj)
-            c_ij = 0.5 * (ci + c[j])
-            pi_visc = (-alpha * c_ij * mu + beta * mu * mu) / rho_ij
-            if -mu > mumax:
-                mumax = -mu
+        pi_visc, negmu = _monaghan_pi(hij, vdotx, r2, rhoi, rhoj, ci, c[j], alpha, beta)
+        if negmu > mumax:
+            mumax = negmu
         # pair tensor T = sigma_i/rho_i^2 + sigma_j/rho_j^2 - Pi I + f^n (R_i + R_j)
         # and particle i's share of the work, own = sigma_i/rho_i^2 - Pi I/2 + f^n R_i
         if RZ:
@@ -425,19 +438,12 @@ def _rates_row(
                     t5 += fn * (ri5 + R[j, 5])
                     o5 += fn * ri5
         # T . grad and v_ij . own . grad (Voigt: xy = 3, yz = 4, zx = 5)
-        if DIM == 1:
-            av0 += mj * (t0 * g0)
-            acc_e -= mj * (w0 * (o0 * g0))
-        elif DIM == 2:
-            av0 += mj * (t0 * g0 + t3 * g1)
-            av1 += mj * (t3 * g0 + t1 * g1)
-            acc_e -= mj * (w0 * (o0 * g0 + o3 * g1) + w1 * (o3 * g0 + o1 * g1))
-        else:
-            av0 += mj * (t0 * g0 + t3 * g1 + t5 * g2)
-            av1 += mj * (t3 * g0 + t1 * g1 + t4 * g2)
-            av2 += mj * (t5 * g0 + t4 * g1 + t2 * g2)
-            acc_e -= mj * (w0 * (o0 * g0 + o3 * g1 + o5 * g2) + w1 * (o3 * g0 + o1 * g1 + o4 * g2)
-                           + w2 * (o5 * g0 + o4 * g1 + o2 * g2))
+        f0, f1, f2 = _voigt_dot(DIM, t0, t1, t2, t3, t4, t5, g0, g1, g2)
+        e0, e1, e2 = _voigt_dot(DIM, o0, o1, o2, o3, o4, o5, g0, g1, g2)
+        av0 += mj * f0
+        av1 += mj * f1
+        av2 += mj * f2
+        acc_e -= mj * (w0 * e0 + w1 * e1 + w2 * e2)
         if correct_kernel:
             # F_ij = m_j (sigma_i/rho_i^2 . B_i^-1 grad W + sigma_j/rho_j^2 . B_j^-1 grad W):
             # antisymmetric in i, j (momentum exact), and particle i's work

@@ -39,7 +39,14 @@ import numba as nb
 import numpy as np
 
 from ..kernels import _dshape, _shape, kernel_norm, kernel_support
-from .rates import _NO_WSUM, FLAG_CORRECT_GRAD, _grad_correction
+from .rates import (
+    _NO_WSUM,
+    FLAG_CORRECT_GRAD,
+    _grad_correction,
+    _monaghan_pi,
+    _outer_sub,
+    _voigt_dot,
+)
 
 #: run-time flag of the half pass: the number-density sum is wanted
 FLAG_WSUM = 4
@@ -208,45 +215,14 @@ def _half_row(i, DIM, n_real, P, offsets, indices, kernel, alpha, beta, as_n, xs
         rhoj = P[j, P_RHO]
         acc_rho += mj * vdotgrad
         volj = P[j, P_VOL]
-        vw0 = volj * w0
-        l00 -= vw0 * g0
-        if DIM >= 2:
-            vw1 = volj * w1
-            l01 -= vw0 * g1
-            l10 -= vw1 * g0
-            l11 -= vw1 * g1
-        if DIM == 3:
-            vw2 = volj * w2
-            l02 -= vw0 * g2
-            l12 -= vw1 * g2
-            l20 -= vw2 * g0
-            l21 -= vw2 * g1
-            l22 -= vw2 * g2
+        l00, l01, l02, l10, l11, l12, l20, l21, l22 = _outer_sub(
+            DIM, volj, w0, w1, w2, g0, g1, g2, l00, l01, l02, l10, l11, l12, l20, l21, l22)
         if correct_grad:
-            vd0 = volj * d0
-            b00 -= vd0 * g0
-            if DIM >= 2:
-                vd1 = volj * d1
-                b01 -= vd0 * g1
-                b10 -= vd1 * g0
-                b11 -= vd1 * g1
-            if DIM == 3:
-                vd2 = volj * d2
-                b02 -= vd0 * g2
-                b12 -= vd1 * g2
-                b20 -= vd2 * g0
-                b21 -= vd2 * g1
-                b22 -= vd2 * g2
-        pi_visc = 0.0
-        negmu = 0.0
-        if vdotx < 0.0:
-            mu = hij * vdotx / (r2 + 0.01 * hij * hij)
-            rho_ij = 0.5 * (rhoi + rhoj)
-            c_ij = 0.5 * (ci + P[j, P_C])
-            pi_visc = (-alpha * c_ij * mu + beta * mu * mu) / rho_ij
-            negmu = -mu
-            if negmu > mumax:
-                mumax = negmu
+            b00, b01, b02, b10, b11, b12, b20, b21, b22 = _outer_sub(
+                DIM, volj, d0, d1, d2, g0, g1, g2, b00, b01, b02, b10, b11, b12, b20, b21, b22)
+        pi_visc, negmu = _monaghan_pi(hij, vdotx, r2, rhoi, rhoj, ci, P[j, P_C], alpha, beta)
+        if negmu > mumax:
+            mumax = negmu
         # T (symmetric in i, j) and the two own shares O_i (o), O_j (u) of rates.py
         sj0 = P[j, P_SIG]
         sj3 = P[j, P_SIG + 3]
@@ -327,28 +303,11 @@ def _half_row(i, DIM, n_real, P, offsets, indices, kernel, alpha, beta, as_n, xs
                     o5 += ra5
                     u5 += rb5
         # T . g and the works v_ij . O . g (Voigt: xy = 3, yz = 4, zx = 5)
-        f0 = 0.0
-        f1 = 0.0
-        f2_ = 0.0
-        work_i = 0.0
-        work_j = 0.0
-        if DIM == 1:
-            f0 = t0 * g0
-            work_i = w0 * (o0 * g0)
-            work_j = w0 * (u0 * g0)
-        elif DIM == 2:
-            f0 = t0 * g0 + t3 * g1
-            f1 = t3 * g0 + t1 * g1
-            work_i = w0 * (o0 * g0 + o3 * g1) + w1 * (o3 * g0 + o1 * g1)
-            work_j = w0 * (u0 * g0 + u3 * g1) + w1 * (u3 * g0 + u1 * g1)
-        else:
-            f0 = t0 * g0 + t3 * g1 + t5 * g2
-            f1 = t3 * g0 + t1 * g1 + t4 * g2
-            f2_ = t5 * g0 + t4 * g1 + t2 * g2
-            work_i = (w0 * (o0 * g0 + o3 * g1 + o5 * g2) + w1 * (o3 * g0 + o1 * g1 + o4 * g2)
-                      + w2 * (o5 * g0 + o4 * g1 + o2 * g2))
-            work_j = (w0 * (u0 * g0 + u3 * g1 + u5 * g2) + w1 * (u3 * g0 + u1 * g1 + u4 * g2)
-                      + w2 * (u5 * g0 + u4 * g1 + u2 * g2))
+        f0, f1, f2_ = _voigt_dot(DIM, t0, t1, t2, t3, t4, t5, g0, g1, g2)
+        e0, e1, e2 = _voigt_dot(DIM, o0, o1, o2, o3, o4, o5, g0, g1, g2)
+        work_i = w0 * e0 + w1 * e1 + w2 * e2
+        e0, e1, e2 = _voigt_dot(DIM, u0, u1, u2, u3, u4, u5, g0, g1, g2)
+        work_j = w0 * e0 + w1 * e1 + w2 * e2
         av0 += mj * f0
         av1 += mj * f1
         av2 += mj * f2_
@@ -368,37 +327,20 @@ def _half_row(i, DIM, n_real, P, offsets, indices, kernel, alpha, beta, as_n, xs
             if negmu > O[j, O_MU]:
                 O[j, O_MU] = negmu
             O[j, O_V] -= mi * f0
-            uw0 = voli * w0
-            O[j, O_L] -= uw0 * g0
             if DIM >= 2:
                 O[j, O_V + 1] -= mi * f1
-                uw1 = voli * w1
-                O[j, O_L + 1] -= uw0 * g1
-                O[j, O_L + 3] -= uw1 * g0
-                O[j, O_L + 4] -= uw1 * g1
             if DIM == 3:
                 O[j, O_V + 2] -= mi * f2_
-                uw2 = voli * w2
-                O[j, O_L + 2] -= uw0 * g2
-                O[j, O_L + 5] -= uw1 * g2
-                O[j, O_L + 6] -= uw2 * g0
-                O[j, O_L + 7] -= uw2 * g1
-                O[j, O_L + 8] -= uw2 * g2
+            (O[j, O_L], O[j, O_L + 1], O[j, O_L + 2], O[j, O_L + 3], O[j, O_L + 4], O[j, O_L + 5],
+             O[j, O_L + 6], O[j, O_L + 7], O[j, O_L + 8]) = _outer_sub(
+                DIM, voli, w0, w1, w2, g0, g1, g2, O[j, O_L], O[j, O_L + 1], O[j, O_L + 2],
+                O[j, O_L + 3], O[j, O_L + 4], O[j, O_L + 5], O[j, O_L + 6], O[j, O_L + 7], O[j, O_L + 8])
             if correct_grad:
-                ud0 = voli * d0
-                O[j, O_B] -= ud0 * g0
-                if DIM >= 2:
-                    ud1 = voli * d1
-                    O[j, O_B + 1] -= ud0 * g1
-                    O[j, O_B + 3] -= ud1 * g0
-                    O[j, O_B + 4] -= ud1 * g1
-                if DIM == 3:
-                    ud2 = voli * d2
-                    O[j, O_B + 2] -= ud0 * g2
-                    O[j, O_B + 5] -= ud1 * g2
-                    O[j, O_B + 6] -= ud2 * g0
-                    O[j, O_B + 7] -= ud2 * g1
-                    O[j, O_B + 8] -= ud2 * g2
+                (O[j, O_B], O[j, O_B + 1], O[j, O_B + 2], O[j, O_B + 3], O[j, O_B + 4], O[j, O_B + 5],
+                 O[j, O_B + 6], O[j, O_B + 7], O[j, O_B + 8]) = _outer_sub(
+                    DIM, voli, d0, d1, d2, g0, g1, g2, O[j, O_B], O[j, O_B + 1], O[j, O_B + 2],
+                    O[j, O_B + 3], O[j, O_B + 4], O[j, O_B + 5], O[j, O_B + 6], O[j, O_B + 7],
+                    O[j, O_B + 8])
             if xsph_eps != 0.0:
                 cxj = cxi * mi / mj
                 O[j, O_X] += cxj * w0 * wij
