@@ -327,3 +327,29 @@ def test_python_api_runs_without_outputs(tmp_path):
     assert s["status"] == "completed" and s["steps"] == 5
     assert not (tmp_path / "none").exists()
     assert sim.particles["density"].shape == (144,)
+
+
+def test_resume_warns_of_changed_keys_but_not_of_keys_newer_than_the_run(tmp_path):
+    """A resolved deck written before a key existed (the key missing, the new deck at its
+    default) is the same run; a key that really changed is named in one warning line."""
+    import tomllib
+
+    import tomli_w
+
+    from impactsph.driver import _schema_default
+
+    assert _schema_default("sph.pair_loop") == "gather" and _schema_default("sph.viscosity.alpha") == 1.0
+    assert _schema_default("bodies[0].spacing") != 0.0 and _schema_default("sph.no_such_key") is not None
+    deck = write_deck(tmp_path, "sod", DECKS["sod"]("uniform"))
+    run = tmp_path / "run"
+    ok(run_cli("run", deck, "--out", run, "--max-steps", 5, "--quiet"))
+    resolved = run / "deck.resolved.toml"
+    data = tomllib.loads(resolved.read_text())
+    del data["sph"]["pair_loop"]  # as written before sph.pair_loop existed
+    resolved.write_text(tomli_w.dumps(data))
+    proc = ok(run_cli("run", deck, "--resume", run, "--max-steps", 8, "--quiet"))
+    assert proc.stderr == ""
+    data["sph"]["xsph"] = 0.25  # a value that differs from this deck's
+    resolved.write_text(tomli_w.dumps(data))
+    proc = ok(run_cli("run", deck, "--resume", run, "--max-steps", 10, "--quiet"))
+    assert "sph.xsph" in proc.stderr and "pair_loop" not in proc.stderr

@@ -93,6 +93,40 @@ def install_signal_handlers() -> dict:
     return old
 
 
+def _schema_default(path: str):
+    """The deck schema's default of a dotted key of a top-level table ("sph.pair_loop"),
+    or a sentinel that equals nothing (list entries, unknown keys, no default)."""
+    import pydantic
+    import pydantic_core
+
+    from .deck import Deck
+
+    model = Deck
+    parts = path.split(".")
+    for k, part in enumerate(parts):
+        field = getattr(model, "model_fields", {}).get(part)
+        if field is None or "[" in part:
+            return _NO_DEFAULT
+        if k == len(parts) - 1:
+            if field.default is pydantic_core.PydanticUndefined:
+                return _NO_DEFAULT if field.default_factory is None else field.default_factory()
+            return field.default
+        model = field.annotation
+        if not (isinstance(model, type) and issubclass(model, pydantic.BaseModel)):
+            return _NO_DEFAULT
+    return _NO_DEFAULT
+
+
+class _NoDefault:
+    def __eq__(self, other):
+        return False
+
+    __hash__ = None
+
+
+_NO_DEFAULT = _NoDefault()
+
+
 def restore_signal_handlers(old: dict) -> None:
     for sig, handler in old.items():
         with contextlib.suppress(ValueError, TypeError):
@@ -488,7 +522,9 @@ class RunDriver:
         a, b = flat(old), flat(new)
         ignored = ("output", "time.end", "title")
         changed = sorted(k for k in set(a) | set(b)
-                         if a.get(k) != b.get(k) and not any(k == i or k.startswith(i + ".") for i in ignored))
+                         if a.get(k) != b.get(k) and not any(k == i or k.startswith(i + ".") for i in ignored)
+                         # a key newer than the resumed run, at its default: the old run's behaviour
+                         and not (k not in a and b.get(k) == _schema_default(k)))
         if changed:
             more = f" (+{len(changed) - 6} more)" if len(changed) > 6 else ""
             warnings.warn(f"--resume {resume}: the deck differs from the run's deck.resolved.toml in "
