@@ -8,40 +8,12 @@ from __future__ import annotations
 import numba
 import numpy as np
 import pytest
-from test_rates_reference import reference_rates
+from test_rates_reference import random_set, reference_rates
 
 from impactsph import Simulation
-from impactsph.neighbors import make_search
 from impactsph.neighbors.colouring import MAX_COLOURS, block_size, colour_blocks
-from impactsph.physics.rates import artificial_stress, compute_rates
+from impactsph.physics.rates import compute_rates
 from impactsph.physics.rates_half import compute_rates_half
-
-
-def random_set(dim, seed, ghosts=True, damage=False):
-    rng = np.random.default_rng(seed)
-    side = {1: 300, 2: 18, 3: 8}[dim]
-    dx = 1.0 / side
-    grid = np.stack(np.meshgrid(*[np.arange(side) * dx] * dim, indexing="ij"), -1).reshape(-1, dim)
-    x = grid + rng.uniform(-0.2, 0.2, grid.shape) * dx
-    nt = x.shape[0]
-    s = dict(
-        x=x, v=rng.normal(size=(nt, dim)), m=np.full(nt, dx**dim) * rng.uniform(0.9, 1.1, nt),
-        rho=rng.uniform(0.8, 1.2, nt), p=rng.normal(size=nt), c=rng.uniform(1.0, 2.0, nt),
-        h=1.3 * dx * rng.uniform(0.9, 1.1, nt), spacing=np.full(nt, dx),
-    )
-    S = rng.normal(size=(nt, 6)) * 0.5
-    S[:, 2] = -S[:, 0] - S[:, 1]
-    if dim < 3:
-        S[:, 4:] = 0.0
-    if dim < 2:
-        S[:, 3] = 0.0
-    R = np.empty((nt, 6))
-    artificial_stress(nt, dim, s["p"], S, s["rho"], 0.3, R)
-    s.update(S=S, R=R)
-    s["n"] = nt - nt // 5 if ghosts else nt  # the last fifth play ghosts: found, not queried
-    s["damage"] = (rng.uniform(size=nt) < 0.3) * rng.uniform(size=nt) if damage else None
-    s["nl"] = make_search("brute", dim).build(x, 2.0 * 1.15 * s["h"], n_query=s["n"])  # 15% skin
-    return s
 
 
 def outputs(n, dim):

@@ -93,20 +93,22 @@ def reference_rates(n, x, v, m, rho, p, c, h, S, R, dp, offsets, indices, alpha,
     return out
 
 
-@pytest.mark.parametrize("dim", [1, 2, 3])
-def test_compute_rates_matches_numpy_reference(dim):
-    rng = np.random.default_rng(10 + dim)
+def random_set(dim, seed, ghosts=True, damage=False):
+    """A perturbed lattice with random fields (tension and compression, a random
+    deviator, artificial stress); the last fifth play ghosts unless ``ghosts`` is
+    False; ``damage``: 30 % of the particles partly damaged.  Keys x, v, m, rho, p,
+    c, h, spacing, S, R, n, damage, nl (a brute-force list with a 15 % skin)."""
+    rng = np.random.default_rng(seed)
     side = {1: 300, 2: 18, 3: 7}[dim]
     dx = 1.0 / side
     grid = np.stack(np.meshgrid(*[np.arange(side) * dx] * dim, indexing="ij"), -1).reshape(-1, dim)
     x = grid + rng.uniform(-0.2, 0.2, grid.shape) * dx
     nt = x.shape[0]
-    v = rng.normal(size=(nt, dim))
-    m = np.full(nt, dx**dim) * rng.uniform(0.9, 1.1, nt)
-    rho = rng.uniform(0.8, 1.2, nt)
-    p = rng.normal(size=nt)  # tension and compression
-    c = rng.uniform(1.0, 2.0, nt)
-    h = 1.3 * dx * rng.uniform(0.9, 1.1, nt)
+    s = dict(
+        x=x, v=rng.normal(size=(nt, dim)), m=np.full(nt, dx**dim) * rng.uniform(0.9, 1.1, nt),
+        rho=rng.uniform(0.8, 1.2, nt), p=rng.normal(size=nt), c=rng.uniform(1.0, 2.0, nt),
+        h=1.3 * dx * rng.uniform(0.9, 1.1, nt), spacing=np.full(nt, dx),
+    )
     S = rng.normal(size=(nt, 6)) * 0.5
     S[:, 2] = -S[:, 0] - S[:, 1]
     if dim < 3:
@@ -114,10 +116,20 @@ def test_compute_rates_matches_numpy_reference(dim):
     if dim < 2:
         S[:, 3] = 0.0
     R = np.empty((nt, 6))
-    artificial_stress(nt, dim, p, S, rho, 0.3, R)
-    spacing = np.full(nt, dx)
-    n = nt - nt // 5  # the last fifth play ghosts: found as neighbors, not queried
-    nl = make_search("brute", dim).build(x, 2.0 * 1.15 * h, n_query=n)  # 15% skin
+    artificial_stress(nt, dim, s["p"], S, s["rho"], 0.3, R)
+    s.update(S=S, R=R)
+    s["n"] = nt - nt // 5 if ghosts else nt  # the last fifth play ghosts: found, not queried
+    s["damage"] = (rng.uniform(size=nt) < 0.3) * rng.uniform(size=nt) if damage else None
+    s["nl"] = make_search("brute", dim).build(x, 2.0 * 1.15 * s["h"], n_query=s["n"])  # 15% skin
+    return s
+
+
+
+@pytest.mark.parametrize("dim", [1, 2, 3])
+def test_compute_rates_matches_numpy_reference(dim):
+    st = random_set(dim, 10 + dim)
+    n, nt, nl = st["n"], st["x"].shape[0], st["nl"]
+    x, v, m, rho, p, c, h, S, R, spacing = (st[k] for k in ("x", "v", "m", "rho", "p", "c", "h", "S", "R", "spacing"))
     outs = dict(drho=np.empty(n), dv=np.empty((n, dim)), de=np.empty(n), L=np.empty((n, 3, 3)),
                 vx=np.empty((n, dim)), mu=np.empty(n))
     compute_rates(n, x, v, m, rho, p, c, h, S, R, spacing, nl.offsets, nl.indices, 0, 1.0, 2.0, 4.0, 0.5,
