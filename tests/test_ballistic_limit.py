@@ -175,11 +175,11 @@ def test_finished_runs_are_reused(tmp_path, monkeypatch):
         (run_dir / "summary.json").write_text(json.dumps({"status": "completed"}))
         return {"status": "completed", "deck": deck}
 
-    def judge(run_dir, rear_wall):
+    def judge(run_dir, rear_wall, hole_rule="failed"):
         with open(run_dir / "deck.toml", "rb") as f:
             b = tomllib.load(f)["bodies"][0]
         d, v = 2 * b["shape"]["radius"], float(np.linalg.norm(b["velocity"]))
-        rep = {"perforated": bool(d > f_crit(v)), "reason": "analytic"}
+        rep = {"perforated": bool(d > f_crit(v)), "reason": "analytic", "options": {"hole_rule": hole_rule}}
         (run_dir / "perforation.json").write_text(json.dumps(rep))
         return rep
 
