@@ -436,3 +436,14 @@ def test_materials_describe():
     assert "Gray, Monaghan & Swift 2001" in materials.describe("rubber")
     with pytest.raises(KeyError):
         materials.describe("unobtainium")
+
+
+def test_neighbor_skin_max_below_the_skin_names_the_key():
+    from impactsph.deck import DeckError, load_deck
+
+    deck = {"title": "t", "dimension": 1, "time": {"end": 1e-6},
+            "sph": {"neighbor_skin": 0.2, "neighbor_skin_max": 0.15},
+            "bodies": [{"name": "b", "material": "Al2024-T351", "spacing": 1e-4,
+                        "shape": {"type": "box", "min": [0.0], "max": [1e-3]}}]}
+    with pytest.raises(DeckError, match="neighbor_skin_max"):
+        load_deck(deck)

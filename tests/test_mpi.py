@@ -314,7 +314,9 @@ def test_recut_and_migration_equal_serial(runs, tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     _assert_close(_final(tmp_path / "r"), _final(runs["serial"]))
     par = json.loads((tmp_path / "r" / "summary.json").read_text())["parallel"]
-    assert par["repartitions"] >= 2 and par["migrated_particles"] > 0, par
+    # (re-cuts come with the Morton re-sorts, every 20 list builds; the adaptive skin
+    # makes the lists of this blast last longer, so 40 steps hold one or two)
+    assert par["repartitions"] >= 1 and par["migrated_particles"] > 0, par
     assert par["imbalance_threshold"] == 0.0
 
 

@@ -667,6 +667,9 @@ class Sph(_Model):
     viscosity: Viscosity = Field(default_factory=Viscosity)
     artificial_stress: ArtificialStress = Field(default_factory=ArtificialStress)
     neighbor_skin: NonNegative = 0.1
+    # extension: the Verlet skin adapts between neighbor_skin and this (default
+    # max(0.3, neighbor_skin)); equal to neighbor_skin: a fixed skin (engine.Solver.adapt_skin)
+    neighbor_skin_max: NonNegative | None = None
     amr_alpha: Annotated[float, BeforeValidator(_real), _bound(">", 1.0)] = 1.5
     corrected_velocity_gradient: Bool = False
     corrected_kernel_gradient: Bool = False
@@ -691,6 +694,9 @@ class Sph(_Model):
 
     @model_validator(mode="after")
     def _options_that_apply(self) -> "Sph":
+        if self.neighbor_skin_max is not None and self.neighbor_skin_max < self.neighbor_skin:
+            raise _fail(f"must be >= neighbor_skin ({self.neighbor_skin:g}), got {self.neighbor_skin_max:g}",
+                        "neighbor_skin_max")
         if self.density_min_factor is not None and self.density == "summation":
             raise _fail("applies to continuity density only (density = \"summation\" here)",
                         "density_min_factor")

@@ -339,6 +339,7 @@ class RunDriver:
         return {"time": s.time, "step": s.step, "dim": s.dim, "n": self._n_total(s),
                 "builds": solver.builds, "builds_since_sort": solver.builds_since_sort,
                 "neighbor_search_state": solver.search_state(),
+                "neighbor_skin_state": solver.skin_state(),
                 "energy_initial": self.sim.energy_initial,
                 "momentum_initial": list(map(float, self.sim.momentum_initial)),
                 "mass_initial": self.sim.mass_initial, "wall_seconds": wall,
@@ -405,6 +406,7 @@ class RunDriver:
                 "cells": nl.cells if nl is not None else 0,
                 "levels": nl.levels if nl is not None else 0,
                 "builds": sim.solver.builds,
+                "skin": float(sim.solver.skin),  # the adaptive Verlet skin at the end
                 **({"builds_by_method": st["builds"], "method_last": st["last"],
                     "method_switches": st["switches"]}
                    if (st := sim.solver.search_state()) is not None else {}),
@@ -556,6 +558,7 @@ class RunDriver:
         try:
             if resume is not None:
                 sim.state = state
+                solver.set_skin_state(attrs.get("neighbor_skin_state"))  # the restored list's skin
                 solver.restore(state, int(attrs["builds"]), int(attrs["builds_since_sort"]),
                                attrs.get("neighbor_search_state"))
                 sim.energy_initial = attrs["energy_initial"]

@@ -55,6 +55,12 @@ def _longitudinal_sound_speed(material, shear_modulus, rho, c):
 #: a blast's hot core keeps its continuity density within a factor 2 of its
 #: particles' number density (benchmarks/blast_2d.py: shock +8.0 % without, +2.4 % with)
 DEFAULT_NUMBER_DENSITY_FLOOR = 0.5
+#: the adaptive Verlet skin (Solver.adapt_skin): default upper bound, growth factor,
+#: and the list lifetimes (steps) at or below which it grows, at or above which it shrinks
+DEFAULT_SKIN_MAX = 0.3
+SKIN_FACTOR = 1.5
+SKIN_GROW_AT = 2
+SKIN_SHRINK_AT = 12
 
 
 @dataclass
@@ -73,6 +79,8 @@ class SolverOptions:
     summation: bool = False
     search: str = "auto"
     skin: float = 0.1
+    #: the Verlet skin adapts between ``skin`` and ``skin_max`` (Solver.adapt_skin)
+    skin_max: float = 0.3
     amr_alpha: float = 1.5
     burn_width: float = 3.0
     sort_every: int = 20  # re-sort particles along a Morton curve every k builds
@@ -113,6 +121,8 @@ class SolverOptions:
             as_n=float(sph.artificial_stress.n), cfl=deck.time.cfl, variable_h=sph.variable_h,
             summation=sph.density == "summation", search=sph.neighbor_search,
             skin=sph.neighbor_skin, amr_alpha=sph.amr_alpha, burn_width=burn_width,
+            skin_max=(max(DEFAULT_SKIN_MAX, sph.neighbor_skin) if sph.neighbor_skin_max is None
+                      else float(sph.neighbor_skin_max)),
             fixed_bodies=tuple(i for i, b in enumerate(deck.bodies) if getattr(b, "fixed", False)),
             corrected_gradient=sph.corrected_velocity_gradient,
             corrected_kernel=sph.corrected_kernel_gradient,
@@ -164,10 +174,39 @@ class Solver:
                              if f is None else np.full(table.eos_type.shape[0], float(f)))
         self.has_number_density_floor = bool(np.any(self.floor_factor > 0.0))
         self.last_rebuild_step = -1
+        #: the Verlet skin in use (adapt_skin) and the step of the run's last list build
+        self.skin = options.skin
+        self.last_build_step: int | None = None
 
     # ---------------------------------------------------------------- neighbors
     def _support(self, h: np.ndarray) -> np.ndarray:
-        return self.opt.kappa * (1.0 + self.opt.skin) * h
+        return self.opt.kappa * (1.0 + self.skin) * h
+
+    def adapt_skin(self, step: int) -> None:
+        """Before a rebuild forced by an exhausted skin at ``step``: a list that lasted
+        SKIN_GROW_AT steps or fewer grows the skin by SKIN_FACTOR (up to skin_max), one
+        that lasted SKIN_SHRINK_AT or more shrinks it (down to the deck's skin).  A blast
+        exhausts a 0.1 skin every step (docs/performance.md); a solid keeps its list for
+        tens of steps.  Depends on step counts only (never on timings or the thread
+        count); the same on every rank; stored in checkpoints (skin_state)."""
+        if self.last_build_step is None or self.opt.skin_max <= self.opt.skin:
+            return
+        lasted = step - self.last_build_step
+        if lasted <= SKIN_GROW_AT:
+            self.skin = min(self.opt.skin_max, self.skin * SKIN_FACTOR)
+        elif lasted >= SKIN_SHRINK_AT:
+            self.skin = max(self.opt.skin, self.skin / SKIN_FACTOR)
+
+    def skin_state(self) -> dict:
+        """The adaptive skin's state for checkpoints."""
+        return {"skin": float(self.skin), "last_build_step": self.last_build_step}
+
+    def set_skin_state(self, st: dict | None) -> None:
+        """Restore skin_state() (None, a checkpoint older than the adaptive skin: the deck's)."""
+        st = st or {}
+        self.skin = float(st.get("skin", self.opt.skin))
+        last = st.get("last_build_step")
+        self.last_build_step = None if last is None else int(last)
 
     def build_neighbors(self, state: State, x: np.ndarray, h: np.ndarray, allow_sort: bool) -> None:
         """Choose ghosts and build the neighbor list at positions x, lengths h.
@@ -251,7 +290,9 @@ class Solver:
         x = fields["x"]
         h = fields["h"]
         if self._rebuild_needed(state, x, h):
+            self.adapt_skin(state.step)
             self.build_neighbors(state, x, h, allow_sort=False)
+            self.last_build_step = state.step
         t0 = _time.perf_counter()
         n = state.n
         nl = self.nlist
@@ -348,7 +389,7 @@ class Solver:
         """True when the neighbor list must be rebuilt before evaluating at (x, h)."""
         if self.nlist is None:
             return True
-        return bool(needs_rebuild(x, h, state.x_build, state.h_build, self.opt.kappa, self.opt.skin))
+        return bool(needs_rebuild(x, h, state.x_build, state.h_build, self.opt.kappa, self.skin))
 
     def _global_any(self, flag: bool) -> bool:
         """A yes/no decision that must be the same for every particle (all ranks)."""
@@ -377,6 +418,7 @@ class Solver:
     def initialize(self, state: State) -> float:
         """First neighbor build (with sorting) and rates at t = 0. Returns dt."""
         self.build_neighbors(state, state.x, state.h, allow_sort=True)
+        self.last_build_step = state.step
         fields = {"x": state.x, "v": state.v, "rho": state.rho, "e": state.e, "S": state.S,
                   "h": state.h, "burn": state.burn_fraction}
         rates = self.evaluate(state, fields)
@@ -516,6 +558,7 @@ class Solver:
         along a Morton curve (memory locality) and rebuild."""
         if self.opt.sort_every > 0 and self.builds_since_sort >= self.opt.sort_every:
             self.build_neighbors(state, state.x, state.h, allow_sort=True)
+            self.last_build_step = state.step
             return True
         return False
 

@@ -173,7 +173,7 @@ class CudaSolver(Solver):
         n = state.n
         flag = self._flags(1)
         K.k_needs_rebuild[K.grid(n)](n, self.opt.dim, x, h, a.device("x_build"), a.device("h_build"),
-                                      self.opt.kappa, self.opt.skin, flag)
+                                      self.opt.kappa, self.skin, flag)
         return bool(flag.copy_to_host()[0])
 
     def _ext(self, a, kind: int = 0):
@@ -206,7 +206,9 @@ class CudaSolver(Solver):
         if self._rebuild_needed(state, x, h):
             xh = x.copy_to_host() if _is_device(x) else x
             hh = h.copy_to_host() if _is_device(h) else h
+            self.adapt_skin(state.step)
             self.build_neighbors(state, xh, hh, allow_sort=False)
+            self.last_build_step = state.step
         t0 = _time.perf_counter()
         n = state.n
         dim = opt.dim
