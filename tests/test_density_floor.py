@@ -15,7 +15,9 @@ def _blast(floor: float, cells: int = 30, end: float = 0.03) -> dict:
     """Quarter 2D blast (two symmetry planes) in a cold gas: E = 1 on the full plane."""
     dx = 0.6 / 100
     return {"title": "blast", "dimension": 2, "time": {"end": end},
-            "sph": {"artificial_stress": {"epsilon": 0.0, "n": 4}, "number_density_floor": floor},
+            # a fixed 0.1 skin: the neighbor counts below are list rows, measured so
+            "sph": {"artificial_stress": {"epsilon": 0.0, "n": 4}, "number_density_floor": floor,
+                    "neighbor_skin_max": 0.1},
             "bodies": [{"name": "gas", "material": "ideal_gas_1.4", "spacing": dx, "pressure": 1e-6,
                         "shape": {"type": "box", "min": [0, 0], "max": [cells * dx, cells * dx]}}],
             "regions": [{"shape": {"type": "sphere", "center": [0, 0], "radius": 2.01 * dx},

@@ -189,6 +189,9 @@ def test_energy_chemical_released_balances_kinetic_and_internal(gurney_run):
 def _quick_2d(search: str) -> dict:
     deck = load_example("tnt_detonation_2d_quick.toml")
     deck["sph"]["neighbor_search"] = search
+    # a fixed 0.1 skin: the candidate counts compared below are the searches', measured so
+    # (the adaptive skin enlarges every method's list alike; tests/test_adaptive_skin.py)
+    deck["sph"]["neighbor_skin_max"] = 0.1
     return deck
 
 
