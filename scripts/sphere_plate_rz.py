@@ -20,7 +20,6 @@ Wall times: one numba thread (NUMBA_NUM_THREADS=1) on a shared 2-core machine.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import platform
 import sys
@@ -28,10 +27,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
-_spec = importlib.util.spec_from_file_location("impact_cases", ROOT / "scripts" / "impact_cases.py")
-ic = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("impact_cases", ic)
-_spec.loader.exec_module(ic)
+sys.path.insert(0, str(ROOT / "scripts"))  # the sibling script
+import impact_cases as ic  # noqa: E402
 
 DECKS_3D = {"eos": "sphere_plate_eos_coarse.toml", "jc": "sphere_plate_coarse.toml"}
 DECKS_RZ = {"eos": "sphere_plate_eos_rz_coarse.toml", "jc": "sphere_plate_rz_coarse.toml"}

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import importlib.util
 import json
 import platform
 import sys
@@ -28,11 +27,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("solid_verification",
-                                               ROOT / "scripts" / "solid_verification.py")
-sv = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("solid_verification", sv)
-_spec.loader.exec_module(sv)
+sys.path.insert(0, str(ROOT / "scripts"))  # the sibling script
+import solid_verification as sv  # noqa: E402
 
 L0 = 25.4e-3
 D0 = 7.62e-3

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import shutil
 import signal
@@ -196,3 +197,17 @@ def assert_same_state(run_a: Path, run_b: Path) -> int:
     differ = [k for k in a if a[k].dtype != b[k].dtype or not np.array_equal(a[k], b[k], equal_nan=a[k].dtype.kind == "f")]
     assert not differ, f"arrays differ between {run_a} and {run_b}: {differ}"
     return int(attrs_a["step"])
+
+
+def load_script(name: str):
+    """``scripts/NAME.py`` as a module, registered (and reused) in sys.modules under
+    NAME: the tests share the decks and measurements of the scripts that print the
+    documented figures."""
+    if name in sys.modules:
+        return sys.modules[name]
+    path = Path(__file__).resolve().parents[1] / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module

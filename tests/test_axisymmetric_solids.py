@@ -4,24 +4,20 @@ sphere-plate case, and the debris analysis of r-z runs.
 Measured figures and the commands behind them: docs/axisymmetric.md ("Solids"),
 docs/verification/taylor_bar_rz.json, docs/verification/sphere_plate_rz.json."""
 
-import importlib.util
-import sys
 import tomllib
 from pathlib import Path
 
 import numba
 import numpy as np
 import pytest
+from runhelp import load_script
 
 from impactsph import Simulation
 from impactsph.analysis.debris import analyse_run, conservation_from_stats
 from impactsph.analysis.geometry import full_model_com, impact_geometry
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("taylor_bar_rz", ROOT / "scripts" / "taylor_bar_rz.py")
-tb = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("taylor_bar_rz", tb)
-_spec.loader.exec_module(tb)
+tb = load_script("taylor_bar_rz")
 
 # The 3D quarter twin (examples/taylor_bar_3d.toml) at 40 layers (L0 / 40 = 0.635 mm,
 # 6 particles per radius), 100 us, measured on the project's 2-core machine by

@@ -23,19 +23,15 @@ spacing, and for Grady's -2/3 (outside by 0.08); -1 (a fixed failure strain: s ~
 eps_f / eps_dot) is inside, which the fragmentation-strain test below separates.
 """
 
-import importlib.util
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from runhelp import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("grady_rate_scaling", ROOT / "scripts" / "grady_rate_scaling.py")
-grs = importlib.util.module_from_spec(_spec)
-sys.modules["grady_rate_scaling"] = grs
-_spec.loader.exec_module(grs)
+grs = load_script("grady_rate_scaling")
 
 RATES = (30.0, 300.0)
 COARSE = dict(dim=1, length=0.15, spacing=1.0e-4, seed=1)

@@ -14,7 +14,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import tomllib
@@ -22,7 +21,8 @@ import tomllib
 import numpy as np
 import pytest
 import tomli_w
-from conftest import EXAMPLES, ROOT, load_example
+from conftest import EXAMPLES, load_example
+from runhelp import load_script
 
 from impactsph import materials as library
 from impactsph.analysis.debris import (
@@ -141,11 +141,7 @@ def test_oblique_geometry():
 
 
 def _plug_study():
-    spec = importlib.util.spec_from_file_location("plug_model_study",
-                                                  ROOT / "scripts" / "plug_model_study.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("plug_model_study")
 
 
 def test_plug_study_variants():

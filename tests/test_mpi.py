@@ -8,7 +8,6 @@ or mpiexec fails them (it does not skip them).  They carry the ``mpi`` marker, s
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import shutil
@@ -24,6 +23,7 @@ import numpy as np
 import pytest
 import tomli_w
 from conftest import load_example
+from runhelp import load_script
 
 from impactsph.boundaries import GhostSet, Plane
 from impactsph.parallel.decomposition import (
@@ -370,11 +370,7 @@ def _serial_and_two_ranks(deck: Path, tmp: Path, steps: int = 40) -> tuple[dict,
 def _solid_deck(tmp: Path, corrected_kernel: bool = False, search: str = "uniform") -> Path:
     """An Al 2024 block (Johnson-Cook, artificial stress) hitting a rigid wall: the deck of
     scripts/mpi_agreement.py, which prints the README's figure."""
-    spec = importlib.util.spec_from_file_location(
-        "mpi_agreement", Path(__file__).resolve().parents[1] / "scripts" / "mpi_agreement.py")
-    script = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(script)
-    deck = script.solid_deck(search=search, corrected_kernel=corrected_kernel)
+    deck = load_script("mpi_agreement").solid_deck(search=search, corrected_kernel=corrected_kernel)
     path = tmp / "block.toml"
     path.write_text(tomli_w.dumps(deck))
     return path

@@ -139,7 +139,7 @@ def test_punched_hole_diameter_within_a_spacing(case):
         rep3 = analyse_snapshot(_snap(x, s, dim, damage=0.99 * (1 - dmg), rz=rz), deck, "wall")
         assert not rep3["perforated"]
         # hole rule "moved": the failed plug still in place covers, the removed one does not
-        moved = PerforationOptions.for_rule("moved")
+        moved = PerforationOptions(hole_rule="moved")
         rep4 = analyse_snapshot(_snap(x, s, dim, damage=dmg, rz=rz), deck, "wall", moved)
         assert not rep4["perforated"] and rep4["options"]["hole_rule"] == "moved", rep4["reason"]
         rep5 = analyse_snapshot(_snap(x[keep], s, dim, rz=rz), deck, "wall", moved)

@@ -7,14 +7,13 @@ c^2 = A / rho0 at the reference state; a 1D symmetric basalt plate impact agains
 Rankine-Hugoniot jump solved here with the same formulas (scipy brentq)."""
 
 import copy
-import importlib.util
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import load_example
+from runhelp import load_script
 from scipy.optimize import brentq
 
 from impactsph import Simulation, materials
@@ -27,11 +26,7 @@ from impactsph.materials.table import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("solid_verification",
-                                               ROOT / "scripts" / "solid_verification.py")
-sv = importlib.util.module_from_spec(_spec)
-sys.modules.setdefault("solid_verification", sv)
-_spec.loader.exec_module(sv)
+sv = load_script("solid_verification")
 
 # Benz & Asphaug 1999 basalt (the library's numbers, typed again here)
 BASALT = dict(rho0=2700.0, A=26.7e9, B=26.7e9, E0=487.0e6, E_iv=4.72e6, E_cv=18.2e6,

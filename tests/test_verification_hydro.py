@@ -2,24 +2,18 @@
 Sod shock tube (exact Riemann solver), 2D Sedov blast (similarity shock
 radius), 2D Noh implosion (post-shock density 16, shock at t/3)."""
 
-import importlib.util
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import load_example
 from riemann import sample
+from runhelp import load_script
 
 from impactsph import Simulation
 
 # the Sedov and Noh decks are those of scripts/gas_verification.py, which prints the
 # README's figures: one definition for the figure and its test
-_spec = importlib.util.spec_from_file_location(
-    "gas_verification", Path(__file__).resolve().parents[1] / "scripts" / "gas_verification.py")
-gv = importlib.util.module_from_spec(_spec)
-sys.modules["gas_verification"] = gv
-_spec.loader.exec_module(gv)
+gv = load_script("gas_verification")
 
 SOD_LEFT = (1.0, 0.0, 1.0)
 SOD_RIGHT = (0.125, 0.0, 0.1)

@@ -8,25 +8,20 @@ full-resolution decks and writes docs/verification_solids.md's numbers); here th
 on low-resolution twins of the example decks.  Full resolutions are ``slow``."""
 
 import copy
-import importlib.util
 import math
-import sys
 from pathlib import Path
 
 import numba
 import numpy as np
 import pytest
 from conftest import load_example
+from runhelp import load_script
 
 from impactsph import Simulation
 from impactsph.deck import DeckError, load_deck
 
 ROOT = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("solid_verification",
-                                               ROOT / "scripts" / "solid_verification.py")
-sv = importlib.util.module_from_spec(_spec)
-sys.modules["solid_verification"] = sv
-_spec.loader.exec_module(sv)
+sv = load_script("solid_verification")
 
 
 @pytest.fixture(autouse=True, scope="module")

@@ -328,7 +328,7 @@ def cmd_perforation(args) -> int:
     if problem:
         return _input_error(problem)
     try:
-        report = analyse_run(run_dir, args.rear_wall, PerforationOptions.for_rule(args.hole_rule))
+        report = analyse_run(run_dir, args.rear_wall, PerforationOptions(hole_rule=args.hole_rule))
     except (KeyError, ValueError, FileNotFoundError) as err:
         return _input_error(f"perforation: {str(err).strip(chr(34) + chr(39))}")
     if args.out is None:

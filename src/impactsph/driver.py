@@ -95,7 +95,7 @@ def install_signal_handlers() -> dict:
 
 def _schema_default(path: str):
     """The deck schema's default of a dotted key of a top-level table ("sph.pair_loop"),
-    or a sentinel that equals nothing (list entries, unknown keys, no default)."""
+    or a sentinel that equals nothing else (list entries, unknown keys, no default)."""
     import pydantic
     import pydantic_core
 
@@ -105,7 +105,7 @@ def _schema_default(path: str):
     parts = path.split(".")
     for k, part in enumerate(parts):
         field = getattr(model, "model_fields", {}).get(part)
-        if field is None or "[" in part:
+        if field is None:
             return _NO_DEFAULT
         if k == len(parts) - 1:
             if field.default is pydantic_core.PydanticUndefined:
@@ -117,14 +117,7 @@ def _schema_default(path: str):
     return _NO_DEFAULT
 
 
-class _NoDefault:
-    def __eq__(self, other):
-        return False
-
-    __hash__ = None
-
-
-_NO_DEFAULT = _NoDefault()
+_NO_DEFAULT = object()
 
 
 def restore_signal_handlers(old: dict) -> None:

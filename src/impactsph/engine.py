@@ -173,7 +173,6 @@ class Solver:
         self.floor_factor = (np.where(table.eos_type == EOS_IDEAL_GAS, DEFAULT_NUMBER_DENSITY_FLOOR, 0.0)
                              if f is None else np.full(table.eos_type.shape[0], float(f)))
         self.has_number_density_floor = bool(np.any(self.floor_factor > 0.0))
-        self.last_rebuild_step = -1
         #: the Verlet skin in use (adapt_skin) and the step of the run's last list build
         self.skin = options.skin
         self.last_build_step: int | None = None
@@ -196,6 +195,13 @@ class Solver:
             self.skin = min(self.opt.skin_max, self.skin * SKIN_FACTOR)
         elif lasted >= SKIN_SHRINK_AT:
             self.skin = max(self.opt.skin, self.skin / SKIN_FACTOR)
+
+    def rebuild_exhausted(self, state: State, x: np.ndarray, h: np.ndarray) -> None:
+        """The rebuild of a list whose skin is exhausted (x, h host arrays): adapt the
+        skin to how long the list lasted, build, and note the step."""
+        self.adapt_skin(state.step)
+        self.build_neighbors(state, x, h, allow_sort=False)
+        self.last_build_step = state.step
 
     def skin_state(self) -> dict:
         """The adaptive skin's state for checkpoints."""
@@ -290,9 +296,7 @@ class Solver:
         x = fields["x"]
         h = fields["h"]
         if self._rebuild_needed(state, x, h):
-            self.adapt_skin(state.step)
-            self.build_neighbors(state, x, h, allow_sort=False)
-            self.last_build_step = state.step
+            self.rebuild_exhausted(state, x, h)
         t0 = _time.perf_counter()
         n = state.n
         nl = self.nlist

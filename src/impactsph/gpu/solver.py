@@ -206,9 +206,7 @@ class CudaSolver(Solver):
         if self._rebuild_needed(state, x, h):
             xh = x.copy_to_host() if _is_device(x) else x
             hh = h.copy_to_host() if _is_device(h) else h
-            self.adapt_skin(state.step)
-            self.build_neighbors(state, xh, hh, allow_sort=False)
-            self.last_build_step = state.step
+            self.rebuild_exhausted(state, xh, hh)
         t0 = _time.perf_counter()
         n = state.n
         dim = opt.dim

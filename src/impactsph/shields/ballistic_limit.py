@@ -167,7 +167,7 @@ def _simulate(deck_path: Path, run_dir: Path) -> dict:
 def _judge(run_dir: Path, rear_wall: str, hole_rule: str = "failed") -> dict:
     from .perforation import PerforationOptions, analyse_run, write_report
 
-    rep = analyse_run(run_dir, rear_wall, PerforationOptions.for_rule(hole_rule))
+    rep = analyse_run(run_dir, rear_wall, PerforationOptions(hole_rule=hole_rule))
     write_report(rep, run_dir / "perforation.json")
     return rep
 
@@ -301,7 +301,7 @@ def search(deck: dict, projectile: str, rear_wall: str, velocities: list[float],
     """The ballistic-limit sweep (module docstring) of a raw deck dict; returns the
     JSON-ready report and writes it with the picture into ``out_dir``.
     ``scale_end_time``: see :func:`case_deck`; ``hole_rule``: the perforation
-    verdict's (``PerforationOptions.for_rule``)."""
+    verdict's (``PerforationOptions.hole_rule``)."""
     import tomli_w
 
     t0 = time.perf_counter()

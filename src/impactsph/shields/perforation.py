@@ -79,7 +79,7 @@ from ..analysis.geometry import _pad3, _plate_faces, _shape_center
 from ..io.load import RunData, load_run_for_analysis
 
 AXES = {"x": 0, "y": 1, "z": 2}
-#: how failed wall particles count in the hole test (PerforationOptions.for_rule)
+#: how failed wall particles count in the hole test (PerforationOptions.hole_rule)
 HOLE_RULES = ("failed", "moved")
 
 
@@ -101,11 +101,6 @@ class PerforationOptions:
     def __post_init__(self):
         if self.hole_rule not in HOLE_RULES:
             raise ValueError(f"hole rule {self.hole_rule!r}: one of {', '.join(HOLE_RULES)}")
-
-    @classmethod
-    def for_rule(cls, hole_rule: str) -> PerforationOptions:
-        """The default options with the named hole rule."""
-        return cls(hole_rule=hole_rule)
 
 
 @dataclass
