@@ -125,13 +125,51 @@ def test_uniform_tension_is_nearly_force_free_with_artificial_stress():
     assert abs(_uniform_tension_radial_acceleration(0.3)) < 0.03
 
 
-@pytest.mark.xfail(strict=True, raises=RuntimeError,
-                   reason="issue 15: with artificial stress (0.3, the 3D deck's) the 33-layer "
-                                       "r-z bar stops with NaN at 25 us (21 us before the artificial "
-                                       "stress took its planar form)")
+def test_artificial_stress_conserves_energy_and_axial_momentum_in_rz():
+    """A copper block in tension (0.99 rho0, p ~ -1.4 GPa) with random velocities and
+    deviators, away from the axis and touching it: with the artificial stress (0.3)
+    sum_i m_i (v_i . dv_i + de_i) = 0 and sum_i m_i dv_z,i = 0 to round-off (the axial
+    force and the work carry the symmetric ring weight; the planar radial force's
+    difference is worked into e)."""
+    rng = np.random.default_rng(7)
+    for r0 in (2e-3, 0.0):
+        deck = tb.rz_variant(_example("taylor_bar_rz.toml"), 33)
+        deck["bodies"][0]["shape"] = {"type": "box", "min": [r0, 0.0], "max": [r0 + 6e-3, 6e-3]}
+        deck["boundaries"] = []
+        deck["sph"]["artificial_stress"] = {"epsilon": 0.3, "n": 4}
+        sim = Simulation.from_deck(deck)
+        st = sim.state
+        st.arrays["rho"][:] = 0.99 * st.rho * (1.0 + 0.002 * rng.random(st.n))
+        st.arrays["v"][:] = rng.normal(scale=10.0, size=st.v.shape)
+        S = rng.normal(scale=2e8, size=(st.n, 6))
+        S[:, 2] = -(S[:, 0] + S[:, 1])
+        S[:, 4:] = 0.0
+        st.arrays["S"][:] = S
+        sol = sim.solver
+        sol.build_neighbors(st, st.x, st.h, allow_sort=False)
+        f = {"x": st.x, "v": st.v, "rho": st.rho, "e": st.e, "S": st.S, "h": st.h,
+             "burn": st.burn_fraction}
+        r = sol.evaluate(st, f)
+        assert np.all(r["p"] < 0.0)
+        m = st.mass
+        kin = float(np.sum(m[:, None] * st.v * r["dv"]))
+        internal = float(np.sum(m * r["de"]))
+        assert abs(kin + internal) < 1e-10 * abs(internal), (r0, kin, internal)
+        pz = float(np.sum(m * r["dv"][:, 1]))
+        assert abs(pz) < 1e-12 * float(np.sum(np.abs(m * r["dv"][:, 1]))), r0
+
+
 def test_taylor_bar_rz_with_artificial_stress_runs():
-    deck = tb.with_epsilon(tb.rz_variant(_example("taylor_bar_rz.toml"), 33, end=3.0e-5), 0.3)
-    tb.taylor_run(deck, frames=1)
+    """With the 3D deck's artificial stress (0.3) the 33-layer r-z bar runs to rest (it
+    stopped with NaN at 25 us while the artificial stress's reference spacing was the
+    initial spacing: rings that move out thin in the half plane and their W(r)/W(dp)
+    grew, f^4 ~ 9 in the foot).  Measured: L_f 19.07 mm, D_f 11.13 mm."""
+    deck = tb.with_epsilon(tb.rz_variant(_example("taylor_bar_rz.toml"), 33), 0.3)
+    r = tb.taylor_run(deck, frames=2)
+    assert r["kinetic_energy_final_over_initial"] < 0.01
+    assert abs(r["energy_relative_change"]) < 0.005
+    assert r["final_length"] == pytest.approx(19.07e-3, abs=0.2e-3)
+    assert r["foot_diameter"] == pytest.approx(11.13e-3, abs=0.4e-3)
 
 
 # ------------------------------------------------------------ sphere onto plate

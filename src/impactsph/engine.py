@@ -318,8 +318,16 @@ class Solver:
         p, c = self.equation_of_state(state.material, rho, fields["e"], fields["burn"], state.damage)
         S = fields["S"]
         use_as = self.use_astress and (self.has_strength or self._global_any(bool(np.any(p < 0.0))))
+        spacing = state.spacing
+        if opt.axisymmetric and use_as:
+            # the artificial stress's reference spacing dp (physics/rates.py): in r-z the
+            # ring's spacing in the half plane at its reference density, sqrt(m' / rho_ref)
+            # (the initial spacing at t = 0): a ring that moves out thins in the plane
+            # (area ~ 1 / r), and against the initial spacing its pairs' W(r) / W(dp)
+            # grows, a ring moved from 3.5 to 5.8 spacings off the axis has f^4 ~ 9
+            spacing = np.sqrt(mass / state.arrays["rho_ref"])
         more = {"x": x, "v": fields["v"], "mass": mass, "rho": rho, "p": p, "c": c, "h": h,
-                "spacing": state.spacing}
+                "spacing": spacing}
         if self.has_strength and self.failure.partial:
             # partly damaged particles: (1 - D) S in forces and work (the state keeps S)
             S = damaged_deviator(S, state.damage)

@@ -19,12 +19,18 @@ receives them (``compute_rates(..., radius=...)``), and sigma = -p I + S:
     L_tt      = v_r / r          (the hoop strain rate in the Jaumann rate and plasticity)
 
 with w_ij = (r_i + |r_j|) / (2 r_i) on Monaghan's viscosity Pi_ij (symmetric
-in the ring weights).  Monaghan's artificial stress keeps its planar form
-(unweighted): it has no hoop term that would balance an r_j / r_i weight, and
-with one a uniform tension pulled the column next to the axis onto it
-(tests/test_axisymmetric_solids.py).
+in the ring weights).  Monaghan's artificial stress f^n (R_i + R_j) (Gray,
+Monaghan & Swift 2001) has no hoop term that would balance a ring weight: its
+radial force keeps the planar form (with the weight r_j / r_i a uniform tension
+pulled the column next to the axis onto it), its axial force and its work carry
+w_ij, and the difference of the planar to the weighted radial force is a radial
+force whose work is added to e.  Its reference spacing dp in f = W(r_ij) / W(dp)
+is the ring's spacing in the half plane at its reference density,
+sqrt(m'_i / rho_ref,i): a ring that moves out thins in the plane (A ~ 1 / r at
+constant density), and against the initial spacing f^4 grew ~9-fold in the foot
+of the Taylor bar, which then broke up (tests/test_axisymmetric_solids.py).
 Summed over the rings, sum_i m_i v_z,i and sum_i m_i (v_i^2/2 + e_i) are
-exact in the semi-discrete system without artificial stress (the pair terms pair up as in the plane;
+exact in the semi-discrete system (the pair terms pair up as in the plane;
 the hoop force's work -sigma_tt v_r / (rho r) is what the hoop term of the
 energy adds), and a uniform pressure gives no force: the i-side sum
 (p / rho^2) sum_j m'_j (r_j / r_i) grad W_ij ~ p / (rho r) e_r is cancelled by

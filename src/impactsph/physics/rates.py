@@ -420,12 +420,26 @@ def _rates_row(
                     fn = f2 * f2
                 else:
                     fn = f**as_n
-                # (in r-z too the artificial stress keeps this planar, unweighted form:
-                # it has no hoop term to balance an r_j / r_i weight, and a uniform
-                # tension would pull the column next to the axis onto it)
-                t0 += fn * (ri0 + R[j, 0])
-                o0 += fn * ri0
-                if DIM >= 2:
+                if RZ:
+                    # r-z (physics/axisymmetric.py): the axial force and the work
+                    # carry the symmetric ring weight wv (axial momentum and energy
+                    # exact); the radial force keeps the planar form (a uniform
+                    # tension stays force-free: there is no hoop term to balance a
+                    # ring weight), and its difference to the weighted one is a
+                    # radial force whose work goes into e, as at the axis
+                    q0 = ri0 + R[j, 0]
+                    q1 = ri1 + R[j, 1]
+                    q3 = ri3 + R[j, 3]
+                    far = fn * (q0 * g0 + q3 * g1)
+                    faz = fn * (q3 * g0 + q1 * g1)
+                    av0 += mj * far
+                    av1 += mj * wv * faz
+                    acc_e -= mj * wv * fn * (w0 * (ri0 * g0 + ri3 * g1) + w1 * (ri3 * g0 + ri1 * g1))
+                    acc_e -= vi0 * mj * (1.0 - wv) * far
+                else:
+                    t0 += fn * (ri0 + R[j, 0])
+                    o0 += fn * ri0
+                if DIM >= 2 and not RZ:
                     t1 += fn * (ri1 + R[j, 1])
                     o1 += fn * ri1
                     t3 += fn * (ri3 + R[j, 3])
