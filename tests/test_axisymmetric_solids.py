@@ -205,7 +205,7 @@ def _sphere_rz(end: float) -> dict:
 
 
 def test_sphere_plate_rz_coarse_smoke(tmp_path):
-    """248 rings to 0.3 us (the run stops at 0.4 us, see below): full-revolution masses,
+    """248 rings to 0.3 us: full-revolution masses,
     mass kept, energy to 1e-3, the axial momentum to 1e-3 (measured 1.8e-4: the pair terms
     at the axis are not exactly antisymmetric, docs/axisymmetric.md; the 3D quarter keeps
     it to 1e-14), and the debris report of an r-z run."""
@@ -238,4 +238,22 @@ def test_sphere_plate_rz_coarse_smoke(tmp_path):
 
 def test_sphere_plate_rz_coarse_reaches_1_us(tmp_path):
     sim = Simulation.from_deck(_sphere_rz(1.0e-6), out_dir=tmp_path, quiet=True)
+    assert sim.run()["status"] == "completed"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["sphere_plate_rz_coarse.toml", "sphere_plate_eos_rz_coarse.toml"])
+def test_sphere_plate_rz_six_through_the_plate_reaches_8_us(tmp_path, name):
+    """Every spacing divided by 3 (6 particles through the plate, 2,246 rings), the decks
+    as they are (no tension cut-off): to 8.1 us (44-96 s here).  They stopped at 3.9 /
+    5.0 us (time step floor) before the r-z artificial stress took the ring's planar
+    spacing as its reference and the ring weight in its axial force (docs/axisymmetric.md)."""
+    deck = _example(name)
+    for body in deck["bodies"]:
+        body["spacing"] = float(body["spacing"]) / 3.0
+    deck["time"]["dt_min"] = 1.0e-12
+    deck["output"]["times"] = [8.1e-6]
+    deck["output"]["checkpoint_every"] = 8.1e-6
+    sim = Simulation.from_deck(deck, out_dir=tmp_path, quiet=True)
+    assert sim.state.n == 2246
     assert sim.run()["status"] == "completed"
