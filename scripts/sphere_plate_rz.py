@@ -58,11 +58,18 @@ def snapshot_figures(report: dict) -> list[dict]:
     return out
 
 
-def run_and_analyse(deck: Path, out: Path, quiet: bool = True) -> dict:
+def run_and_analyse(deck: Path, out: Path, quiet: bool = True, keep_stopped: bool = False) -> dict:
+    """Run ``deck`` into ``out`` (a completed run is reused; with ``keep_stopped`` a run
+    that stopped, time step below its floor, is kept as it is instead of resumed) and
+    analyse its snapshots."""
     from impactsph.analysis.debris import analyse_run, write_report
     from impactsph.io.summary import read_summary
 
-    timing = ic.run_one(deck, out, None, quiet)
+    summary = read_summary(out / "summary.json") if (out / "summary.json").exists() else {}
+    if keep_stopped and summary.get("status") == "failed":
+        timing = {"wall_seconds": summary.get("wall_seconds"), "reused": True}
+    else:
+        timing = ic.run_one(deck, out, None, quiet)
     summary = read_summary(out / "summary.json") if (out / "summary.json").exists() else {}
     rec = {"deck": str(deck.relative_to(ROOT)) if deck.is_relative_to(ROOT) else str(deck),
            "run_dir": str(out), "timing": timing,
@@ -166,6 +173,8 @@ def main(argv=None) -> int:
     ap.add_argument("--rz-dt-min", type=float, default=1.0e-12,
                     help="time-step floor of the r-z runs [s] (the 3D coarse steps are ~3e-9 s)")
     ap.add_argument("--results", default="docs/verification/sphere_plate_rz.json")
+    ap.add_argument("--keep-stopped", action="store_true",
+                    help="a run directory whose run stopped (time step floor) is kept, not resumed")
     ap.add_argument("--merge", action="store_true",
                     help="add to the runs already in --results (keep its other runs and command)")
     args = ap.parse_args(argv)
@@ -199,7 +208,7 @@ def main(argv=None) -> int:
             base = Path(args.out) / name
             deck = deck_copy(deck, Path(args.out) / f"{name}.toml", refine=f, dt_min=args.rz_dt_min,
                              pressure_min=pm)
-            rec = run_and_analyse(deck, base)
+            rec = run_and_analyse(deck, base, keep_stopped=args.keep_stopped)
             rec["refine"] = f
             doc["runs"][name] = rec
             print(f"{name}: {rec['status']} at t = {rec['time_reached']:.3e} s, "
