@@ -439,18 +439,18 @@ def _rates_row(
                 else:
                     t0 += fn * (ri0 + R[j, 0])
                     o0 += fn * ri0
-                if DIM >= 2 and not RZ:
-                    t1 += fn * (ri1 + R[j, 1])
-                    o1 += fn * ri1
-                    t3 += fn * (ri3 + R[j, 3])
-                    o3 += fn * ri3
-                if DIM == 3:
-                    t2 += fn * (ri2 + R[j, 2])
-                    o2 += fn * ri2
-                    t4 += fn * (ri4 + R[j, 4])
-                    o4 += fn * ri4
-                    t5 += fn * (ri5 + R[j, 5])
-                    o5 += fn * ri5
+                    if DIM >= 2:
+                        t1 += fn * (ri1 + R[j, 1])
+                        o1 += fn * ri1
+                        t3 += fn * (ri3 + R[j, 3])
+                        o3 += fn * ri3
+                    if DIM == 3:
+                        t2 += fn * (ri2 + R[j, 2])
+                        o2 += fn * ri2
+                        t4 += fn * (ri4 + R[j, 4])
+                        o4 += fn * ri4
+                        t5 += fn * (ri5 + R[j, 5])
+                        o5 += fn * ri5
         # T . grad and v_ij . own . grad (Voigt: xy = 3, yz = 4, zx = 5)
         f0, f1, f2 = _voigt_dot(DIM, t0, t1, t2, t3, t4, t5, g0, g1, g2)
         e0, e1, e2 = _voigt_dot(DIM, o0, o1, o2, o3, o4, o5, g0, g1, g2)
