@@ -194,7 +194,8 @@ def test_corrected_velocity_gradient_is_exact_for_a_linear_field(dim):
         o = dict(drho=np.empty(n), dv=np.empty((n, dim)), de=np.empty(n), L=np.empty((n, 3, 3)),
                  vx=np.empty((n, dim)), mu=np.empty(n))
         compute_rates(n, x, v, m, rho, p, c, h, S, R, spacing, nl.offsets, nl.indices, 0, 1.0, 2.0,
-                      4.0, 0.0, False, corr, np.zeros((n, 6)), False, o["drho"], o["dv"], o["de"], o["L"], o["vx"], o["mu"])
+                      4.0, 0.0, False, corr, np.zeros((n, 6)), False, o["drho"], o["dv"], o["de"], o["L"], o["vx"], o["mu"],
+                      batched=False)  # the corrected gradient has the scalar loop only: compare like with like
         out[corr] = o
     raw = out[False]["L"][:, :dim, :dim]
     cor = out[True]["L"][:, :dim, :dim]

@@ -51,7 +51,7 @@ KERNELS = ("cubic_spline", "quintic_spline", "gaussian")
 DENSITY_METHODS = ("continuity", "summation")
 NEIGHBOR_SEARCHES = ("auto", "amr", "amr_loose", "uniform", "brute")
 BACKENDS = ("cpu", "cuda")
-PAIR_LOOPS = ("gather", "symmetric")
+PAIR_LOOPS = ("gather", "symmetric", "scalar")
 GEOMETRIES = ("cartesian", "axisymmetric")
 SHAPE_TYPES = ("box", "sphere", "cylinder")
 EOS_TYPES = ("ideal_gas", "mie_gruneisen", "jwl", "tillotson")
@@ -693,7 +693,7 @@ class Sph(_Model):
     # sides (physics/rates.py), "symmetric" each pair once (physics/rates_half.py,
     # measured no faster on 2 threads: docs/performance.md); the same equations,
     # results equal to round-off.  The corrected kernel gradient and r-z always gather.
-    pair_loop: Annotated[Literal["gather", "symmetric"], _choice("pair loop", PAIR_LOOPS)] = "gather"
+    pair_loop: Annotated[Literal["gather", "symmetric", "scalar"], _choice("pair loop", PAIR_LOOPS)] = "gather"
 
     @model_validator(mode="after")
     def _options_that_apply(self) -> "Sph":

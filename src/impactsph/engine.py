@@ -95,8 +95,9 @@ class SolverOptions:
     number_density_floor: float | None = None
     #: geometry = "axisymmetric": x = (r, z), ring masses, hoop terms (physics/axisymmetric.py)
     axisymmetric: bool = False
-    #: sph.pair_loop: "gather" (each pair from both sides) or "symmetric" (each pair
-    #: once, physics/rates_half.py)
+    #: sph.pair_loop: "gather" (each pair from both sides, eight pairs at a time in vector
+    #: code where physics/rates_batched.py applies), "symmetric" (each pair once,
+    #: physics/rates_half.py) or "scalar" (the gather loop one pair at a time)
     pair_loop: str = "gather"
 
     @property
@@ -375,7 +376,8 @@ class Solver:
                           S_ext, R_ext, ext["spacing"], nl.offsets, nl.indices, opt.kernel,
                           opt.alpha, opt.beta, opt.as_n, opt.xsph, use_as,
                           opt.corrected_gradient and not opt.corrected_kernel, binv_ext,
-                          opt.corrected_kernel, drho, dv, de, L, vx, mu, wsum, radius=radius)
+                          opt.corrected_kernel, drho, dv, de, L, vx, mu, wsum, radius=radius,
+                          batched=opt.pair_loop != "scalar")
         if opt.axisymmetric:  # the cylindrical divergence's hoop terms
             add_hoop_terms(n, x, fields["v"], rho, p, S if self.has_strength else zeros6, h,
                            drho, dv, de, L)

@@ -38,6 +38,7 @@ import numba as nb
 import numpy as np
 
 from ..kernels import _dshape, _shape, kernel_norm, kernel_support, kernel_w
+from . import rates_batched
 
 #: compile-time modes of the pair loop and its run-time flags
 MODE_PLAIN = 0
@@ -540,6 +541,7 @@ def compute_rates(
     n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
     kernel, alpha, beta, as_n, xsph_eps, use_astress, correct_grad,
     binv, correct_kernel, drho, dv, de, L, vxsph, mu_max, wsum=None, damage=None, radius=None,
+    batched=True,
 ):
     """Evaluate all rates for the first ``n_real`` particles.
 
@@ -580,11 +582,28 @@ def compute_rates(
 
     Pairs of the list beyond the kernel support (the Verlet skin) are skipped
     before any kernel work.  The loop body is specialised per dimension.
+
+    batched: where ``rates_batched.applies`` (the cubic spline, the plain kernel
+    gradient without the velocity-gradient correction, artificial stress n = 4 or
+    none; planar or r-z), the rows are evaluated eight pairs at a time in vector
+    code (``physics/rates_batched.py``; equal to round-off).  False: always the
+    scalar loop of this module (its oracle; ``sph.pair_loop = "scalar"``).
     """
     if wsum is None:
         wsum = _NO_WSUM
     if damage is not None and use_astress:
         R = np.ascontiguousarray(np.column_stack((R[:, :6], damage)))
+    if batched and rates_batched.applies(kernel, correct_kernel, correct_grad, use_astress, as_n):
+        coef = _rate_coefficients(S, p, rho, mass)
+        if radius is not None:
+            rates_batched.rates_axisymmetric(
+                n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices, alpha, beta,
+                xsph_eps, use_astress, radius, drho, dv, de, L, vxsph, mu_max, wsum)
+        else:
+            rates_batched.rates_plain(
+                n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices, alpha, beta,
+                xsph_eps, use_astress, drho, dv, de, L, vxsph, mu_max, wsum)
+        return
     flags = (FLAG_ASTRESS if use_astress else 0) | (FLAG_CORRECT_GRAD if correct_grad else 0)
     rzr = _NO_WSUM if radius is None else radius
     args = (n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel, alpha, beta,

@@ -1,0 +1,495 @@
+"""The gather loop of ``physics/rates.py`` in batches of eight pairs, for SIMD.
+
+Same equations as ``rates._rates_row`` (its docstring; the oracle of
+``tests/test_rates_batched.py``), same order of the neighbor row, but each row is
+evaluated in two phases per batch of ``LANES`` pairs:
+
+1. a scalar pass over the row copies the neighbors inside the kernel support into
+   a small (fields, LANES) buffer, one column per pair: x_ij, v_ij, h_ij, m_j,
+   rho_j, c_j, the spacing, sigma_j / rho_j^2, m_j / rho_j, R_j and, in r-z, the
+   signed radius (the Verlet skin's pairs outside the support are dropped here, so
+   no lane is spent on them); the last batch of a row is padded with pairs at
+   q = 4 (beyond the support: W = dW/dr = 0, no contribution);
+2. a loop over the LANES (3D) or LANES_PLANE columns, branch-free (the cubic spline's pieces, the
+   viscosity's approaching test and the artificial stress's guards are selects),
+   which LLVM compiles to AVX / AVX-512 vector code: the kernel gradient, the
+   viscosity, the pair tensor, the work and the velocity gradient of eight pairs at
+   a time, the sums kept in vector lanes.
+
+The sums are then reassociated across the lanes (fast-math ``reassoc`` on this
+loop): they differ from the scalar loop by round-off (a few 1e-16 relative), and
+they still do not depend on the thread count (each row's order of operations is
+fixed by its neighbor row and the compiled code alone; ``prange`` only decides
+which thread runs the row).
+
+Where it applies (``applies``): the cubic spline, the plain kernel gradient without
+the velocity-gradient correction, the artificial stress with n = 4 (or none), in
+1D, 2D, 3D and r-z.  Everything else keeps the scalar loop of rates.py.  On the
+project's 2-core AVX-512 machine (docs/performance.md, "Batched pair loop") one
+rate evaluation of the 3D solid block is about 1.8x faster than the scalar loop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from ..kernels import CUBIC_SPLINE, kernel_norm
+
+#: pairs per batch: 16 in 3D (two AVX-512 registers of doubles; ~76 pairs a row),
+#: 8 in 1D and 2D (~20 pairs a row: less padding in the last batch)
+LANES = 16
+LANES_PLANE = 8
+#: rows per buffer allocation inside the parallel loop
+_BLOCK = 64
+#: fast-math flags of the batched loop: FMA contraction and reassociation of the
+#: lane sums (the vectorised reductions need it); no finite-math or reciprocal
+#: assumptions, so NaN / inf still propagate as in the scalar loop
+BATCH_FASTMATH = {"contract", "reassoc"}
+
+# buffer rows (fields of one pair)
+_D = 0  # x_ij (3)
+_W = 3  # v_ij (3)
+_H = 6  # h_ij
+_M = 7  # m_j
+_RHO = 8
+_C = 9
+_SP = 10  # spacing_j
+_S = 11  # sigma_j / rho_j^2 without -p: S_j / rho_j^2 (Voigt, 6)
+_P = 17  # p_j / rho_j^2
+_VOL = 18  # m_j / rho_j
+_R = 19  # R_j (Voigt, 6)
+_AS = 25  # 1 where the artificial stress acts on the pair, else 0
+_RZ = 26  # the signed effective radius of j (r-z)
+_MU = 27  # -mu_ij of an approaching pair (the viscous time step), else 0
+_FIELDS = 28
+
+MODE_PLAIN = 0
+MODE_AXISYMMETRIC = 2
+
+
+def applies(kernel: int, correct_kernel: bool, correct_grad: bool, use_astress: bool,
+            as_n: float) -> bool:
+    """Whether the batched loop covers these options (else rates.py's scalar loop)."""
+    return (kernel == CUBIC_SPLINE and not correct_kernel and not correct_grad
+            and (not use_astress or as_n == 4.0))
+
+
+@nb.njit(cache=True, inline="always")
+def _w_cubic(q):
+    """The cubic spline's shape (paper eq. 8 without sigma_d / h^d), q >= 0, branch-free."""
+    t = 2.0 - q
+    inner = 2.0 / 3.0 - q * q + 0.5 * q * q * q
+    outer = t * t * t * (1.0 / 6.0)
+    return inner if q < 1.0 else (outer if q < 2.0 else 0.0)
+
+
+@nb.njit(cache=True, inline="always")
+def _dw_cubic(q):
+    """d(shape)/dq of the cubic spline, branch-free."""
+    t = 2.0 - q
+    inner = -2.0 * q + 1.5 * q * q
+    outer = -0.5 * t * t
+    return inner if q < 1.0 else (outer if q < 2.0 else 0.0)
+
+
+@nb.njit(cache=True, inline="always")
+def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
+                 alpha, beta, xsph_eps, use_astress, rzr, buf,
+                 drho, dv, de, L, vxsph, mu_max, wsum):
+    """All sums of real particle i (rates._rates_row's, cubic spline, plain gradient).
+    DIM, MODE compile-time constants; buf (_FIELDS, LANES) scratch."""
+    RZ = MODE == MODE_AXISYMMETRIC
+    NL = LANES if DIM == 3 else LANES_PLANE
+    kappa2 = 4.0
+    norm = kernel_norm(CUBIC_SPLINE, DIM)
+    want_w = wsum.shape[0] > 0
+    xi0 = x[i, 0]
+    vi0 = v[i, 0]
+    xi1 = 0.0
+    vi1 = 0.0
+    xi2 = 0.0
+    vi2 = 0.0
+    if DIM >= 2:
+        xi1 = x[i, 1]
+        vi1 = v[i, 1]
+    if DIM == 3:
+        xi2 = x[i, 2]
+        vi2 = v[i, 2]
+    rhoi = rho[i]
+    hi = h[i]
+    ci = c[i]
+    spi = spacing[i]
+    pi_i = coef[i, 6]
+    s0 = coef[i, 0] - pi_i
+    s1 = coef[i, 1] - pi_i
+    s2 = coef[i, 2] - pi_i
+    s3 = coef[i, 3]
+    s4 = coef[i, 4]
+    s5 = coef[i, 5]
+    as_mask = R.shape[1] > 6
+    astress_i = use_astress and not (as_mask and R[i, 6] != 0.0)
+    ri0 = 0.0
+    ri1 = 0.0
+    ri2 = 0.0
+    ri3 = 0.0
+    ri4 = 0.0
+    ri5 = 0.0
+    if astress_i:
+        ri0 = R[i, 0]
+        ri1 = R[i, 1]
+        ri2 = R[i, 2]
+        ri3 = R[i, 3]
+        ri4 = R[i, 4]
+        ri5 = R[i, 5]
+    inv_ri = 0.0
+    ri_rz = 1.0
+    if RZ:
+        ri_rz = rzr[i]
+        inv_ri = 1.0 / ri_rz
+    acc_rho = 0.0
+    acc_e = 0.0
+    av0 = 0.0
+    av1 = 0.0
+    av2 = 0.0
+    ax0 = 0.0
+    ax1 = 0.0
+    ax2 = 0.0
+    l00 = 0.0
+    l01 = 0.0
+    l02 = 0.0
+    l10 = 0.0
+    l11 = 0.0
+    l12 = 0.0
+    l20 = 0.0
+    l21 = 0.0
+    l22 = 0.0
+    mumax = 0.0
+    acc_w = 0.0
+    axis_r = 0.0
+    kk = offsets[i]
+    end = offsets[i + 1]
+    while kk < end:
+        # phase 1: the next LANES pairs inside the support, one buffer column each
+        nl = 0
+        while kk < end and nl < NL:
+            j = indices[kk]
+            kk += 1
+            d0 = xi0 - x[j, 0]
+            r2 = d0 * d0
+            d1 = 0.0
+            d2 = 0.0
+            if DIM >= 2:
+                d1 = xi1 - x[j, 1]
+                r2 += d1 * d1
+            if DIM == 3:
+                d2 = xi2 - x[j, 2]
+                r2 += d2 * d2
+            hij = 0.5 * (hi + h[j])
+            # written in any case, kept (nl advanced) only inside the support: a Verlet-skin
+            # pair or a coincident one is overwritten by the next (no branch to mispredict)
+            inside = r2 > 0.0 and r2 < kappa2 * hij * hij
+            buf[_D, nl] = d0
+            buf[_W, nl] = vi0 - v[j, 0]
+            if DIM >= 2:
+                buf[_D + 1, nl] = d1
+                buf[_W + 1, nl] = vi1 - v[j, 1]
+            if DIM == 3:
+                buf[_D + 2, nl] = d2
+                buf[_W + 2, nl] = vi2 - v[j, 2]
+            buf[_H, nl] = hij
+            buf[_M, nl] = mass[j]
+            buf[_RHO, nl] = rho[j]
+            buf[_C, nl] = c[j]
+            buf[_SP, nl] = spacing[j]
+            buf[_S, nl] = coef[j, 0]
+            if DIM >= 2:
+                buf[_S + 1, nl] = coef[j, 1]
+                buf[_S + 3, nl] = coef[j, 3]
+            if DIM == 3:
+                buf[_S + 2, nl] = coef[j, 2]
+                buf[_S + 4, nl] = coef[j, 4]
+                buf[_S + 5, nl] = coef[j, 5]
+            buf[_P, nl] = coef[j, 6]
+            buf[_VOL, nl] = coef[j, 7]
+            if astress_i and not (as_mask and R[j, 6] != 0.0):
+                buf[_AS, nl] = 1.0
+                buf[_R, nl] = R[j, 0]
+                if DIM >= 2:
+                    buf[_R + 1, nl] = R[j, 1]
+                    buf[_R + 3, nl] = R[j, 3]
+                if DIM == 3:
+                    buf[_R + 2, nl] = R[j, 2]
+                    buf[_R + 4, nl] = R[j, 4]
+                    buf[_R + 5, nl] = R[j, 5]
+            else:
+                buf[_AS, nl] = 0.0
+            if RZ:
+                buf[_RZ, nl] = rzr[j]
+            nl += 1 if inside else 0
+        if nl == 0:
+            break
+        # padding: a pair at q = 4, every term zero (finite fields, no NaN)
+        for k in range(nl, NL):
+            buf[_D, k] = 4.0 * hi
+            for a in range(1, 3):
+                buf[_D + a, k] = 0.0
+            for a in range(3):
+                buf[_W + a, k] = 0.0
+            buf[_H, k] = hi
+            buf[_M, k] = 0.0
+            buf[_RHO, k] = rhoi
+            buf[_C, k] = 0.0
+            buf[_SP, k] = spi
+            for a in range(6):
+                buf[_S + a, k] = 0.0
+                buf[_R + a, k] = 0.0
+            buf[_P, k] = 0.0
+            buf[_VOL, k] = 0.0
+            buf[_AS, k] = 0.0
+            buf[_RZ, k] = ri_rz
+        # phase 2: LANES pairs at once (branch-free: vectorised)
+        for k in range(NL):
+            d0 = buf[_D, k]
+            w0 = buf[_W, k]
+            r2 = d0 * d0
+            vdotx = w0 * d0
+            d1 = 0.0
+            w1 = 0.0
+            d2 = 0.0
+            w2 = 0.0
+            if DIM >= 2:
+                d1 = buf[_D + 1, k]
+                w1 = buf[_W + 1, k]
+                r2 += d1 * d1
+                vdotx += w1 * d1
+            if DIM == 3:
+                d2 = buf[_D + 2, k]
+                w2 = buf[_W + 2, k]
+                r2 += d2 * d2
+                vdotx += w2 * d2
+            hij = buf[_H, k]
+            r = math.sqrt(r2)
+            hinv = 1.0 / hij
+            q = r * hinv
+            hinv_d = hinv
+            if DIM >= 2:
+                hinv_d *= hinv
+            if DIM == 3:
+                hinv_d *= hinv
+            wq = _w_cubic(q)
+            fac = norm * hinv_d * hinv * _dw_cubic(q) / r
+            g0 = fac * d0
+            g1 = fac * d1
+            g2 = fac * d2
+            vdotgrad = w0 * g0 + w1 * g1 + w2 * g2
+            mj = buf[_M, k]
+            rhoj = buf[_RHO, k]
+            wi = 1.0
+            wv = 1.0
+            if RZ:
+                rzj = buf[_RZ, k]
+                wi = abs(rzj) * inv_ri
+                wv = 0.5 + 0.5 * wi
+                img = mj * wi * (s0 * g0 + s3 * g1)
+                axis_r -= (2.0 * img) if rzj < 0.0 else 0.0
+                acc_rho += mj * (rzj * inv_ri) * vdotgrad
+            else:
+                acc_rho += mj * vdotgrad
+            volj = buf[_VOL, k]
+            sa0 = volj * w0
+            l00 -= sa0 * g0
+            if DIM >= 2:
+                sa1 = volj * w1
+                l01 -= sa0 * g1
+                l10 -= sa1 * g0
+                l11 -= sa1 * g1
+            if DIM == 3:
+                sa2 = volj * w2
+                l02 -= sa0 * g2
+                l12 -= sa1 * g2
+                l20 -= sa2 * g0
+                l21 -= sa2 * g1
+                l22 -= sa2 * g2
+            # Monaghan's viscosity for an approaching pair (rates._monaghan_pi)
+            mu = hij * vdotx / (r2 + 0.01 * hij * hij)
+            rho_ij = 0.5 * (rhoi + rhoj)
+            c_ij = 0.5 * (ci + buf[_C, k])
+            approaching = vdotx < 0.0
+            pi_visc = ((-alpha * c_ij * mu + beta * mu * mu) / rho_ij) if approaching else 0.0
+            buf[_MU, k] = -mu if approaching else 0.0
+            if RZ:
+                pi_visc *= wv
+            pj = buf[_P, k] + pi_visc
+            half_pi = 0.5 * pi_visc
+            u0 = s0
+            u1 = s1
+            u3 = s3
+            if RZ:
+                u0 = wi * s0
+                u1 = wi * s1
+                u3 = wi * s3
+            t0 = u0 + buf[_S, k] - pj
+            o0 = u0 - half_pi
+            t1 = 0.0
+            o1 = 0.0
+            t3 = 0.0
+            o3 = u3
+            t2 = 0.0
+            o2 = 0.0
+            t4 = 0.0
+            o4 = s4
+            t5 = 0.0
+            o5 = s5
+            if DIM >= 2:
+                t1 = u1 + buf[_S + 1, k] - pj
+                o1 = u1 - half_pi
+                t3 = u3 + buf[_S + 3, k]
+            if DIM == 3:
+                t2 = s2 + buf[_S + 2, k] - pj
+                o2 = s2 - half_pi
+                t4 = s4 + buf[_S + 4, k]
+                t5 = s5 + buf[_S + 5, k]
+            # Monaghan's artificial stress f^n (R_i + R_j), n = 4 (rates._rates_row)
+            dpq = 0.5 * (spi + buf[_SP, k]) * hinv
+            wdp = _w_cubic(dpq)
+            act = (buf[_AS, k] != 0.0) and (wdp > 0.0)
+            f = wq / (wdp if act else 1.0)
+            f2 = f * f
+            fn = (f2 * f2) if act else 0.0
+            if RZ:
+                q0 = ri0 + buf[_R, k]
+                q1 = ri1 + buf[_R + 1, k]
+                q3 = ri3 + buf[_R + 3, k]
+                far = fn * (q0 * g0 + q3 * g1)
+                faz = fn * (q3 * g0 + q1 * g1)
+                av0 += mj * far
+                av1 += mj * wv * faz
+                acc_e -= mj * wv * fn * (w0 * (ri0 * g0 + ri3 * g1) + w1 * (ri3 * g0 + ri1 * g1))
+                acc_e -= vi0 * mj * (1.0 - wv) * far
+            else:
+                t0 += fn * (ri0 + buf[_R, k])
+                o0 += fn * ri0
+                if DIM >= 2:
+                    t1 += fn * (ri1 + buf[_R + 1, k])
+                    o1 += fn * ri1
+                    t3 += fn * (ri3 + buf[_R + 3, k])
+                    o3 += fn * ri3
+                if DIM == 3:
+                    t2 += fn * (ri2 + buf[_R + 2, k])
+                    o2 += fn * ri2
+                    t4 += fn * (ri4 + buf[_R + 4, k])
+                    o4 += fn * ri4
+                    t5 += fn * (ri5 + buf[_R + 5, k])
+                    o5 += fn * ri5
+            # T . grad and v_ij . own . grad (Voigt: xy = 3, yz = 4, zx = 5)
+            if DIM == 1:
+                f0 = t0 * g0
+                f1 = 0.0
+                f2_ = 0.0
+                e0 = o0 * g0
+                e1 = 0.0
+                e2 = 0.0
+            elif DIM == 2:
+                f0 = t0 * g0 + t3 * g1
+                f1 = t3 * g0 + t1 * g1
+                f2_ = 0.0
+                e0 = o0 * g0 + o3 * g1
+                e1 = o3 * g0 + o1 * g1
+                e2 = 0.0
+            else:
+                f0 = t0 * g0 + t3 * g1 + t5 * g2
+                f1 = t3 * g0 + t1 * g1 + t4 * g2
+                f2_ = t5 * g0 + t4 * g1 + t2 * g2
+                e0 = o0 * g0 + o3 * g1 + o5 * g2
+                e1 = o3 * g0 + o1 * g1 + o4 * g2
+                e2 = o5 * g0 + o4 * g1 + o2 * g2
+            av0 += mj * f0
+            av1 += mj * f1
+            av2 += mj * f2_
+            acc_e -= mj * (w0 * e0 + w1 * e1 + w2 * e2)
+            wij = norm * hinv_d * wq
+            acc_w += wij
+            cx = xsph_eps * mj / rho_ij
+            ax0 -= cx * w0 * wij
+            ax1 -= cx * w1 * wij
+            ax2 -= cx * w2 * wij
+        for k in range(NL):
+            if buf[_MU, k] > mumax:
+                mumax = buf[_MU, k]
+    if RZ:
+        av0 += axis_r
+        acc_e -= vi0 * axis_r
+    drho[i] = acc_rho
+    de[i] = acc_e
+    mu_max[i] = mumax
+    if want_w:  # the number-density sum, self term included (rates.number_density_floor)
+        hself = 1.0 / hi
+        hself_d = hself
+        if DIM >= 2:
+            hself_d *= hself
+        if DIM == 3:
+            hself_d *= hself
+        wsum[i] = acc_w + norm * hself_d * (2.0 / 3.0)
+    dv[i, 0] = av0
+    vxsph[i, 0] = ax0 if xsph_eps != 0.0 else 0.0
+    if DIM >= 2:
+        dv[i, 1] = av1
+        vxsph[i, 1] = ax1 if xsph_eps != 0.0 else 0.0
+    if DIM == 3:
+        dv[i, 2] = av2
+        vxsph[i, 2] = ax2 if xsph_eps != 0.0 else 0.0
+    L[i, 0, 0] = l00
+    L[i, 0, 1] = l01
+    L[i, 0, 2] = l02
+    L[i, 1, 0] = l10
+    L[i, 1, 1] = l11
+    L[i, 1, 2] = l12
+    L[i, 2, 0] = l20
+    L[i, 2, 1] = l21
+    L[i, 2, 2] = l22
+
+
+@nb.njit(cache=True, inline="always")
+def _batched_rows(n_real, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
+                  alpha, beta, xsph_eps, use_astress, rzr,
+                  drho, dv, de, L, vxsph, mu_max, wsum):
+    dim = x.shape[1]
+    n_blocks = (n_real + _BLOCK - 1) // _BLOCK
+    for blk in nb.prange(n_blocks):
+        buf = np.zeros((_FIELDS, LANES))
+        for i in range(blk * _BLOCK, min(n_real, (blk + 1) * _BLOCK)):
+            if dim == 3:
+                _batched_row(i, 3, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
+                             indices, alpha, beta, xsph_eps, use_astress, rzr, buf,
+                             drho, dv, de, L, vxsph, mu_max, wsum)
+            elif dim == 2:
+                _batched_row(i, 2, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
+                             indices, alpha, beta, xsph_eps, use_astress, rzr, buf,
+                             drho, dv, de, L, vxsph, mu_max, wsum)
+            else:
+                _batched_row(i, 1, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
+                             indices, alpha, beta, xsph_eps, use_astress, rzr, buf,
+                             drho, dv, de, L, vxsph, mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
+def rates_plain(n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
+                alpha, beta, xsph_eps, use_astress, drho, dv, de, L, vxsph, mu_max, wsum):
+    """rates.compute_rates, planar, in batches (see the module docstring).
+    coef (Nt, 8): rates._rate_coefficients."""
+    _batched_rows(n_real, MODE_PLAIN, x, v, mass, rho, c, h, R, spacing, coef, offsets,
+                  indices, alpha, beta, xsph_eps, use_astress, mass, drho, dv, de, L, vxsph,
+                  mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
+def rates_axisymmetric(n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
+                       alpha, beta, xsph_eps, use_astress, rzr, drho, dv, de, L, vxsph,
+                       mu_max, wsum):
+    """rates.compute_rates in r-z, in batches; rzr (Nt,) the signed effective radii."""
+    _batched_rows(n_real, MODE_AXISYMMETRIC, x, v, mass, rho, c, h, R, spacing, coef,
+                  offsets, indices, alpha, beta, xsph_eps, use_astress, rzr, drho, dv, de, L,
+                  vxsph, mu_max, wsum)
