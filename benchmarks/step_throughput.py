@@ -126,8 +126,9 @@ def main(argv=None) -> int:
                     help="solid case: the block's library material (default Al2024-T351)")
     ap.add_argument("--deck", default=None, help="benchmark this deck instead of a built-in case")
     ap.add_argument("--backend", choices=["cpu", "cuda"], default=None, help="sph.backend (docs/gpu.md)")
-    ap.add_argument("--pair-loop", choices=["symmetric", "gather"], default=None,
-                    help="sph.pair_loop: each pair once (the default) or from both sides")
+    ap.add_argument("--pair-loop", choices=["gather", "symmetric", "scalar"], default=None,
+                    help="sph.pair_loop: gather (the default: batched where it applies), "
+                         "symmetric (each pair once) or scalar (the gather loop a pair at a time)")
     ap.add_argument("--label", default=None, help="free text copied into the JSON line")
     ap.add_argument("--profile", action="store_true",
                     help="also time the parts of Solver.step (adds a line 'profile' to the JSON)")
@@ -232,7 +233,8 @@ def main(argv=None) -> int:
         "skin": sim.options.skin,
         "density": "summation" if sim.options.summation else "continuity",
         "corrected_kernel_gradient": sim.options.corrected_kernel,
-        "pair_loop": "symmetric" if sim.solver.colouring is not None else "gather",
+        "pair_loop": ("symmetric" if sim.solver.colouring is not None
+                      else deck.get("sph", {}).get("pair_loop", "gather")),
         "failure": args.failure,
         "material": args.material,
         "damaged_fraction": float(np.mean(state.damage > 0.0)),

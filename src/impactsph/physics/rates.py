@@ -27,7 +27,10 @@ For every real particle i (gather over its neighbor row j):
 
 W is evaluated with the symmetric h_ij = (h_i + h_j)/2, the same pair rule
 the neighbor search uses.  Loops are gather-style ``prange`` over i: results
-do not depend on the thread count.
+do not depend on the thread count.  This module's loop takes one pair at a time;
+``compute_rates`` hands the common options to the batched vector loop of
+``physics/rates_batched.py`` (same equations, equal to round-off), for which this
+one is the oracle.
 """
 
 from __future__ import annotations

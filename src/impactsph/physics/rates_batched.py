@@ -25,8 +25,9 @@ which thread runs the row).
 Where it applies (``applies``): the cubic spline, the plain kernel gradient without
 the velocity-gradient correction, the artificial stress with n = 4 (or none), in
 1D, 2D, 3D and r-z.  Everything else keeps the scalar loop of rates.py.  On the
-project's 2-core AVX-512 machine (docs/performance.md, "Batched pair loop") one
-rate evaluation of the 3D solid block is about 1.8x faster than the scalar loop.
+project's 2-core AVX-512 machine (docs/performance.md, "The batched pair loop") one
+rate evaluation of the 3D solid block is 1.4-1.9x faster than the scalar loop, of a
+2D block 1.3x; the copy of phase 1 is then about half the time.
 """
 
 from __future__ import annotations
