@@ -59,10 +59,13 @@ def rz_set(seed, damage=False):
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3])
-@pytest.mark.parametrize("variant", ["plain", "damage", "no_ghosts_no_as", "no_xsph"])
+@pytest.mark.parametrize("variant", ["plain", "damage", "no_ghosts_no_as", "no_xsph", "gas"])
 def test_batched_loop_equals_scalar_loop(dim, variant):
     s = random_set(dim, 50 + dim, ghosts=variant != "no_ghosts_no_as", damage=variant == "damage")
-    opts = dict(use_as=variant != "no_ghosts_no_as", xsph=0.0 if variant == "no_xsph" else 0.5)
+    if variant == "gas":  # no deviator anywhere: the batch buffer's stress rows are not copied
+        s["S"][:] = 0.0
+    opts = dict(use_as=variant not in ("no_ghosts_no_as", "gas"),
+                xsph=0.0 if variant == "no_xsph" else 0.5)
     a = evaluate(s, False, **opts)
     b = evaluate(s, True, **opts)
     # the rows are long enough for several batches, and some list pairs lie outside the support

@@ -598,14 +598,16 @@ def compute_rates(
         R = np.ascontiguousarray(np.column_stack((R[:, :6], damage)))
     if batched and rates_batched.applies(kernel, correct_kernel, correct_grad, use_astress, as_n):
         coef = _rate_coefficients(S, p, rho, mass)
+        bflags = ((rates_batched.FLAG_ASTRESS if use_astress else 0)
+                  | (rates_batched.FLAG_DEVIATOR if S.any() else 0))  # a gas: S = 0
         if radius is not None:
             rates_batched.rates_axisymmetric(
                 n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices, alpha, beta,
-                xsph_eps, use_astress, radius, drho, dv, de, L, vxsph, mu_max, wsum)
+                xsph_eps, bflags, radius, drho, dv, de, L, vxsph, mu_max, wsum)
         else:
             rates_batched.rates_plain(
                 n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices, alpha, beta,
-                xsph_eps, use_astress, drho, dv, de, L, vxsph, mu_max, wsum)
+                xsph_eps, bflags, drho, dv, de, L, vxsph, mu_max, wsum)
         return
     flags = (FLAG_ASTRESS if use_astress else 0) | (FLAG_CORRECT_GRAD if correct_grad else 0)
     rzr = _NO_WSUM if radius is None else radius

@@ -69,6 +69,10 @@ _FIELDS = 28
 
 MODE_PLAIN = 0
 MODE_AXISYMMETRIC = 2
+#: run-time flags: the artificial stress acts; the deviatoric stress is not zero
+#: everywhere (without it, its buffer rows are never written: a gas copies 6 fewer fields)
+FLAG_ASTRESS = 1
+FLAG_DEVIATOR = 2
 
 
 def applies(kernel: int, correct_kernel: bool, correct_grad: bool, use_astress: bool,
@@ -98,7 +102,7 @@ def _dw_cubic(q):
 
 @nb.njit(cache=True, inline="always")
 def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                 alpha, beta, xsph_eps, use_astress, rzr, buf,
+                 alpha, beta, xsph_eps, flags, rzr, buf,
                  drho, dv, de, L, vxsph, mu_max, wsum):
     """All sums of real particle i (rates._rates_row's, cubic spline, plain gradient).
     DIM, MODE compile-time constants; buf (_FIELDS, LANES) scratch."""
@@ -131,7 +135,8 @@ def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
     s4 = coef[i, 4]
     s5 = coef[i, 5]
     as_mask = R.shape[1] > 6
-    astress_i = use_astress and not (as_mask and R[i, 6] != 0.0)
+    astress_i = (flags & FLAG_ASTRESS) != 0 and not (as_mask and R[i, 6] != 0.0)
+    copy_dev = (flags & FLAG_DEVIATOR) != 0
     ri0 = 0.0
     ri1 = 0.0
     ri2 = 0.0
@@ -205,14 +210,15 @@ def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
             buf[_RHO, nl] = rho[j]
             buf[_C, nl] = c[j]
             buf[_SP, nl] = spacing[j]
-            buf[_S, nl] = coef[j, 0]
-            if DIM >= 2:
-                buf[_S + 1, nl] = coef[j, 1]
-                buf[_S + 3, nl] = coef[j, 3]
-            if DIM == 3:
-                buf[_S + 2, nl] = coef[j, 2]
-                buf[_S + 4, nl] = coef[j, 4]
-                buf[_S + 5, nl] = coef[j, 5]
+            if copy_dev:  # else S = 0 everywhere: the buffer's rows stay the zeros they are
+                buf[_S, nl] = coef[j, 0]
+                if DIM >= 2:
+                    buf[_S + 1, nl] = coef[j, 1]
+                    buf[_S + 3, nl] = coef[j, 3]
+                if DIM == 3:
+                    buf[_S + 2, nl] = coef[j, 2]
+                    buf[_S + 4, nl] = coef[j, 4]
+                    buf[_S + 5, nl] = coef[j, 5]
             buf[_P, nl] = coef[j, 6]
             buf[_VOL, nl] = coef[j, 7]
             if astress_i and not (as_mask and R[j, 6] != 0.0):
@@ -455,7 +461,7 @@ def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
 
 @nb.njit(cache=True, inline="always")
 def _batched_rows(n_real, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                  alpha, beta, xsph_eps, use_astress, rzr,
+                  alpha, beta, xsph_eps, flags, rzr,
                   drho, dv, de, L, vxsph, mu_max, wsum):
     dim = x.shape[1]
     n_blocks = (n_real + _BLOCK - 1) // _BLOCK
@@ -464,33 +470,34 @@ def _batched_rows(n_real, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets
         for i in range(blk * _BLOCK, min(n_real, (blk + 1) * _BLOCK)):
             if dim == 3:
                 _batched_row(i, 3, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
-                             indices, alpha, beta, xsph_eps, use_astress, rzr, buf,
+                             indices, alpha, beta, xsph_eps, flags, rzr, buf,
                              drho, dv, de, L, vxsph, mu_max, wsum)
             elif dim == 2:
                 _batched_row(i, 2, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
-                             indices, alpha, beta, xsph_eps, use_astress, rzr, buf,
+                             indices, alpha, beta, xsph_eps, flags, rzr, buf,
                              drho, dv, de, L, vxsph, mu_max, wsum)
             else:
                 _batched_row(i, 1, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
-                             indices, alpha, beta, xsph_eps, use_astress, rzr, buf,
+                             indices, alpha, beta, xsph_eps, flags, rzr, buf,
                              drho, dv, de, L, vxsph, mu_max, wsum)
 
 
 @nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
 def rates_plain(n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                alpha, beta, xsph_eps, use_astress, drho, dv, de, L, vxsph, mu_max, wsum):
+                alpha, beta, xsph_eps, flags, drho, dv, de, L, vxsph, mu_max, wsum):
     """rates.compute_rates, planar, in batches (see the module docstring).
-    coef (Nt, 8): rates._rate_coefficients."""
+    coef (Nt, 8): rates._rate_coefficients; flags: FLAG_ASTRESS | FLAG_DEVIATOR (set
+    it unless S is zero for every particle and ghost)."""
     _batched_rows(n_real, MODE_PLAIN, x, v, mass, rho, c, h, R, spacing, coef, offsets,
-                  indices, alpha, beta, xsph_eps, use_astress, mass, drho, dv, de, L, vxsph,
+                  indices, alpha, beta, xsph_eps, flags, mass, drho, dv, de, L, vxsph,
                   mu_max, wsum)
 
 
 @nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
 def rates_axisymmetric(n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                       alpha, beta, xsph_eps, use_astress, rzr, drho, dv, de, L, vxsph,
+                       alpha, beta, xsph_eps, flags, rzr, drho, dv, de, L, vxsph,
                        mu_max, wsum):
     """rates.compute_rates in r-z, in batches; rzr (Nt,) the signed effective radii."""
     _batched_rows(n_real, MODE_AXISYMMETRIC, x, v, mass, rho, c, h, R, spacing, coef,
-                  offsets, indices, alpha, beta, xsph_eps, use_astress, rzr, drho, dv, de, L,
+                  offsets, indices, alpha, beta, xsph_eps, flags, rzr, drho, dv, de, L,
                   vxsph, mu_max, wsum)
