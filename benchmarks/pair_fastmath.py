@@ -28,8 +28,8 @@ import time
 import numba as nb
 import numpy as np
 import step_throughput as stp  # benchmarks/, the script's own folder
+from pair_batched import capture as capture_call
 
-from impactsph import Simulation, engine
 from impactsph.physics import rates
 
 
@@ -89,20 +89,7 @@ def _packed_rows(n_real, P, dim, nR, offsets, indices, kernel, alpha, beta, as_n
 def capture(case: str, dim: int, n: int, steps: int = 3):
     """The positional arguments of the last compute_rates call after ``steps`` steps."""
     deck = (stp.solid_deck if case == "solid" else stp.hydro_deck)(n, dim)
-    sim = Simulation.from_deck(deck)
-    seen = {}
-    original = engine.compute_rates
-
-    def spy(*a, **k):
-        seen["args"] = a
-        return original(*a, **k)
-
-    engine.compute_rates = spy
-    try:
-        sim.run(max_steps=steps, write_outputs=False)
-    finally:
-        engine.compute_rates = original
-    return seen["args"]
+    return capture_call(deck, steps)[0]
 
 
 def main(argv=None) -> int:

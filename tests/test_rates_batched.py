@@ -9,9 +9,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 import pytest
+from test_rates_half import run_final_state
 from test_rates_reference import random_set, reference_rates
 
-from impactsph import Simulation
 from impactsph.kernels import CUBIC_SPLINE, GAUSSIAN, QUINTIC_SPLINE
 from impactsph.physics import rates_batched
 from impactsph.physics.axisymmetric import effective_radius
@@ -109,6 +109,19 @@ def test_rows_with_no_pair_inside_the_support():
     assert np.allclose(a["wsum"], b["wsum"], rtol=1e-15, atol=0.0)  # the self term alone
 
 
+def test_a_nan_position_is_treated_as_in_the_scalar_loop():
+    # both loops drop a pair at a NaN distance (the scalar loop through its zero kernel
+    # derivative there): the same finite rates; the run's finiteness check of x, v, e,
+    # rho and S (simulation.py) stops on the blown-up particle itself
+    s = random_set(3, 4)
+    s["x"][17, 0] = np.nan
+    a, b = evaluate(s, False), evaluate(s, True)
+    for key in ("drho", "dv", "de", "L", "mu", "wsum"):
+        assert np.isfinite(a[key]).all() and np.isfinite(b[key]).all(), key
+    assert not a["dv"][17].any() and not b["dv"][17].any()
+    assert_close(a, b, 1e-12)
+
+
 def test_options_outside_the_batched_loop_take_the_scalar_one():
     assert rates_batched.applies(CUBIC_SPLINE, False, False, True, 4.0)
     assert rates_batched.applies(CUBIC_SPLINE, False, False, False, 3.0)
@@ -156,13 +169,7 @@ def _solid_deck(loop, geometry=None):
 
 @pytest.mark.parametrize("geometry", [None, "axisymmetric"])
 def test_a_solid_run_is_the_same_with_the_scalar_loop(geometry):
-    final = {}
-    for loop in ("gather", "scalar"):
-        sim = Simulation.from_deck(_solid_deck(loop, geometry))
-        sim.run(max_steps=60, write_outputs=False)
-        assert sim.status != "failed"
-        order = np.argsort(sim.state.id)
-        final[loop] = {k: np.asarray(getattr(sim.state, k))[order] for k in ("x", "v", "rho", "e", "S")}
+    final = {loop: run_final_state(_solid_deck(loop, geometry))[0] for loop in ("gather", "scalar")}
     assert np.abs(final["gather"]["S"]).max() > 1e7  # plastic: the strength path ran
     for k, a in final["gather"].items():
         b = final["scalar"][k]

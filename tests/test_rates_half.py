@@ -145,15 +145,20 @@ def _deck(loop):
                            {"type": "symmetry", "axis": "y", "position": 0.0}]}
 
 
+def run_final_state(deck, steps=60):
+    """x, v, rho, e, S after ``steps`` steps of a deck, ordered by particle id (and the run)."""
+    sim = Simulation.from_deck(deck)
+    sim.run(max_steps=steps, write_outputs=False)
+    assert sim.status != "failed"
+    order = np.argsort(sim.state.id)
+    return {k: np.asarray(getattr(sim.state, k))[order] for k in ("x", "v", "rho", "e", "S")}, sim
+
+
 def test_a_solid_run_is_the_same_with_either_pair_loop():
     final = {}
     for loop in ("gather", "symmetric"):
-        sim = Simulation.from_deck(_deck(loop))
+        final[loop], sim = run_final_state(_deck(loop))
         assert sim.solver.uses_symmetric_pairs == (loop == "symmetric")
-        sim.run(max_steps=60, write_outputs=False)
-        assert sim.status != "failed"
-        order = np.argsort(sim.state.id)
-        final[loop] = {k: np.asarray(getattr(sim.state, k))[order] for k in ("x", "v", "rho", "e", "S")}
     assert np.abs(final["gather"]["S"]).max() > 1e7  # plastic: the strength path ran
     for k, a in final["gather"].items():
         b = final["symmetric"][k]

@@ -195,7 +195,9 @@ def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
                 r2 += d2 * d2
             hij = 0.5 * (hi + h[j])
             # written in any case, kept (nl advanced) only inside the support: a Verlet-skin
-            # pair or a coincident one is overwritten by the next (no branch to mispredict)
+            # pair or a coincident one is overwritten by the next (no branch to mispredict);
+            # a NaN distance is dropped, as the scalar loop drops it (its kernel derivative
+            # is 0 there): the run's finiteness check stops on the particle's own state
             inside = r2 > 0.0 and r2 < kappa2 * hij * hij
             buf[_D, nl] = d0
             buf[_W, nl] = vi0 - v[j, 0]
