@@ -101,6 +101,20 @@ def _dw_cubic(q):
 
 
 @nb.njit(cache=True, inline="always")
+def _copy_voigt(DIM, buf, row, k, src, j):
+    """buf[row + a, k] = src[j, a] for the Voigt components a the dimension uses
+    (xx; yy, xy in 2D; zz, yz, zx in 3D)."""
+    buf[row, k] = src[j, 0]
+    if DIM >= 2:
+        buf[row + 1, k] = src[j, 1]
+        buf[row + 3, k] = src[j, 3]
+    if DIM == 3:
+        buf[row + 2, k] = src[j, 2]
+        buf[row + 4, k] = src[j, 4]
+        buf[row + 5, k] = src[j, 5]
+
+
+@nb.njit(cache=True, inline="always")
 def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
                  alpha, beta, xsph_eps, flags, rzr, buf,
                  drho, dv, de, L, vxsph, mu_max, wsum):
@@ -213,26 +227,12 @@ def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
             buf[_C, nl] = c[j]
             buf[_SP, nl] = spacing[j]
             if copy_dev:  # else S = 0 everywhere: the buffer's rows stay the zeros they are
-                buf[_S, nl] = coef[j, 0]
-                if DIM >= 2:
-                    buf[_S + 1, nl] = coef[j, 1]
-                    buf[_S + 3, nl] = coef[j, 3]
-                if DIM == 3:
-                    buf[_S + 2, nl] = coef[j, 2]
-                    buf[_S + 4, nl] = coef[j, 4]
-                    buf[_S + 5, nl] = coef[j, 5]
+                _copy_voigt(DIM, buf, _S, nl, coef, j)
             buf[_P, nl] = coef[j, 6]
             buf[_VOL, nl] = coef[j, 7]
             if astress_i and not (as_mask and R[j, 6] != 0.0):
                 buf[_AS, nl] = 1.0
-                buf[_R, nl] = R[j, 0]
-                if DIM >= 2:
-                    buf[_R + 1, nl] = R[j, 1]
-                    buf[_R + 3, nl] = R[j, 3]
-                if DIM == 3:
-                    buf[_R + 2, nl] = R[j, 2]
-                    buf[_R + 4, nl] = R[j, 4]
-                    buf[_R + 5, nl] = R[j, 5]
+                _copy_voigt(DIM, buf, _R, nl, R, j)
             else:
                 buf[_AS, nl] = 0.0
             if RZ:
