@@ -113,7 +113,7 @@ def test_johnson_cook_with_a_spall_strength_spalls_at_the_mid_plane(vm_spall_run
     above), as with the spall model alone (with this strength the elastic release
     runs ahead and the plane sits at 0.88 d from the free face, measured)."""
     vm = VM
-    _, _, where_spall, _ = vm_spall_run
+    s_spall, _, where_spall, lagr_spall = vm_spall_run
     assert where_spall == pytest.approx(D, abs=0.15 * D)
     jc = {"type": "johnson_cook", "D1": 2.0, "D2": 0.0, "D3": 0.0, "D4": 0.0, "D5": 0.0,
           "eps_dot0": 1.0}
@@ -128,7 +128,13 @@ def test_johnson_cook_with_a_spall_strength_spalls_at_the_mid_plane(vm_spall_run
     failed = s.damage >= 1.0
     assert failed.any() and gap > 4 * DX
     assert np.all((lagrangian[failed] > 0.8 * D) & (lagrangian[failed] < 1.2 * D))
-    assert where == pytest.approx(where_spall, abs=0.05 * D)  # 1.74 / 1.76 mm measured
+    # the failed zone where the spall model alone puts it: its median starting position
+    # (1.95 / 1.98 mm measured; the widest single gap inside it, 1.64 / 1.76 mm, is
+    # not a stable measure: two gaps of 3.8 and 4.1 spacings)
+    zone = np.median(lagrangian[failed])
+    zone_spall = np.median(lagr_spall[s_spall.damage >= 1.0])
+    assert zone == pytest.approx(zone_spall, abs=0.05 * D)
+    assert lagrangian[failed].min() <= where <= lagrangian[failed].max()
     assert s.p[failed].min() >= 0.0 and np.all(s.S[failed] == 0.0)
 
 

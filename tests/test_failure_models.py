@@ -156,11 +156,19 @@ def test_solver_pressure_with_partial_damage():
     e = np.zeros(4)
     mat = np.zeros(4, np.int32)
     burn = np.zeros(4)
-    p0, _ = solver.equation_of_state(mat, rho, e, burn)
+    p0, c0 = solver.equation_of_state(mat, rho, e, burn, np.zeros(4))
     D = np.array([0.0, 0.4, 1.0, 0.4])
-    p1, _ = solver.equation_of_state(mat, rho, e, burn, D)
+    p1, c1 = solver.equation_of_state(mat, rho, e, burn, D)
     assert p0[0] < 0.0 and p0[3] > 0.0
     assert np.array_equal(p1, [p0[0], p0[1] * 0.6, 0.0, p0[3]])
+    # the signal speed: the damaged solid's shear stiffness (1 - D) G; bulk speed when failed
+    _, cb = solver.bulk_equation_of_state(mat, rho, e, burn)
+    G = solver.shear_modulus[0]
+    assert solver.has_strength and G > 0.0
+    shear = 4.0 * G / (3.0 * rho)
+    assert np.allclose(c0**2 - cb**2, shear, rtol=1e-12)
+    assert np.allclose(c1**2 - cb**2, (1.0 - D) * shear, rtol=1e-9, atol=1e-9 * cb**2)
+    assert c1[2] == cb[2] and c1[0] == c0[0]
 
 
 def test_artificial_stress_only_between_intact_particles():

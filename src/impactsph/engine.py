@@ -45,10 +45,11 @@ from .strength.elastic import longitudinal_speed
 
 
 @nb.njit(cache=True, parallel=True)
-def _longitudinal_sound_speed(material, shear_modulus, rho, c):
-    """c <- sqrt(c^2 + 4 G / (3 rho)) in place (G per material, 0 for fluids)."""
+def _longitudinal_sound_speed(material, shear_modulus, rho, damage, c):
+    """c <- sqrt(c^2 + (1 - D) 4 G / (3 rho)) in place (G per material, 0 for fluids;
+    damage D (N,), zeros without a failure model)."""
     for i in nb.prange(c.shape[0]):
-        c[i] = longitudinal_speed(c[i], shear_modulus[material[i]], rho[i])
+        c[i] = longitudinal_speed(c[i], shear_modulus[material[i]], rho[i], damage[i])
 
 
 #: the number-density floor's factor for ideal-gas materials when the deck sets none:
@@ -274,20 +275,31 @@ class Solver:
         return xe
 
     # -------------------------------------------------------------- evaluation
-    def equation_of_state(self, material, rho, e, burn, damage=None):
+    def equation_of_state(self, material, rho, e, burn, damage):
         """Pressure and the sound speed used for time steps and viscosity:
-        c = sqrt(c_bulk^2 + 4 G / (3 rho)) (longitudinal speed) for solids.
-        With ``damage`` (N,): no tension where D >= 1, (1 - D) x the tension where 0 < D < 1."""
+        c = sqrt(c_bulk^2 + (1 - D) 4 G / (3 rho)) (longitudinal speed of the damaged
+        solid, strength.elastic.longitudinal_speed) for solids.  ``damage`` (N,): no
+        tension where D >= 1, (1 - D) x the tension where 0 < D < 1 (with a failure
+        model; zeros without one)."""
+        p, c = self.bulk_equation_of_state(material, rho, e, burn)
+        self.damaged_state(material, rho, damage, p, c)
+        return p, c
+
+    def bulk_equation_of_state(self, material, rho, e, burn):
+        """The EOS's pressure and bulk sound speed, (N,) each, before strength and damage."""
         n = rho.shape[0]
         p = np.empty(n)
         c = np.empty(n)
         compute_pressure(material, rho, e, burn, self.table.eos_type, self.table.eos_params,
                          self.table.density, p, c)
-        if self.has_strength:
-            _longitudinal_sound_speed(material, self.shear_modulus, rho, c)
-        if self.has_failure and damage is not None:
-            damaged_pressure(p, damage)
         return p, c
+
+    def damaged_state(self, material, rho, damage, p, c):
+        """In place: c <- the damaged solid's longitudinal speed, p <- the damaged tension."""
+        if self.has_strength:
+            _longitudinal_sound_speed(material, self.shear_modulus, rho, damage, c)
+        if self.has_failure:
+            damaged_pressure(p, damage)
 
     def evaluate(self, state: State, fields: dict) -> dict:
         """Rates at the state given by ``fields`` (x, v, rho, e, S, h, burn)
@@ -531,7 +543,10 @@ class Solver:
             a["temperature"] = temperature
             if self.failure.johnson_cook:
                 dep = ep - old["plastic_strain"]
-        p, c = self.equation_of_state(old["material"], rho1, e1, burn)
+        # the bulk state first: damage grows from the undamaged p; the damaged speed and
+        # tension follow from the new damage (damaged_state)
+        p, c = self.bulk_equation_of_state(old["material"], rho1, e1, burn)
+        damage = old["damage"]
         if self.has_failure:
             # material failure (impactsph.failure): damage from the undamaged p and S1,
             # then no tension / no shear where failed, (1 - D) x the tension where partly
@@ -543,11 +558,11 @@ class Solver:
                 a["active_flaws"] = active
             update_damage(self.failure, old["material"], p, S1, dep, epr, temperature, damage,
                           h1, dt, flaws, active, opt.dim)
-            damaged_pressure(p, damage)
             if self.has_strength:  # S1 is a fresh array only with strength (else the shared zeros)
                 zero_rows_where_failed(S1, damage)
                 zero_rows_where_failed(rates["dS"], damage)  # also for the next predictor
             a["damage"] = damage
+        self.damaged_state(old["material"], rho1, damage, p, c)
         a.update(v=v1, e=e1, rho=rho1, S=S1, h=h1, burn_fraction=burn)
         for k in ("drho", "dv", "de", "dS", "vxsph"):
             a[k] = rates[k]

@@ -134,7 +134,7 @@ def k_eos(n, material, rho, e, burn, eos_type, eos_params, density, shear_modulu
         m = material[i]
         pi, ci = eos_pressure(eos_type[m], eos_params[m], density[m], rho[i], e[i], burn[i])
         if strength:
-            ci = longitudinal_speed(ci, shear_modulus[m], rho[i])
+            ci = longitudinal_speed(ci, shear_modulus[m], rho[i], damage[i])
         p[i] = pi
         c[i] = ci
         if use_damage:
@@ -310,12 +310,9 @@ def k_correct(n, dim, dt, v_half, dv1, e, de, de1, rho, drho, drho1, rho_eval, S
             dep[i] = ep[i] - ep_old[i]
         m = material[i]
         pi, ci = eos_pressure(eos_type[m], eos_params[m], density[m], rho1[i], e1[i], burn[i])
-        if strength:
-            ci = longitudinal_speed(ci, shear_modulus[m], rho1[i])
         p[i] = pi
-        c[i] = ci
         damage[i] = damage_old[i]
-        if failure:
+        if failure:  # damage from the undamaged p, then the damaged speed and tension
             if spall:
                 spall_row(i, material, spall_strength, p, damage)
             if johnson_cook:
@@ -325,6 +322,9 @@ def k_correct(n, dim, dt, v_half, dv1, e, de, de1, rho, drho, drho1, rho_eval, S
             if strength:
                 zero_row_where_failed(i, S1, damage)
                 zero_row_where_failed(i, dS1, damage)
+        if strength:
+            ci = longitudinal_speed(ci, shear_modulus[m], rho1[i], damage[i])
+        c[i] = ci
 
 
 # ---------------------------------------------------------------- reductions / checks

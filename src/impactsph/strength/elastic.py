@@ -101,11 +101,21 @@ def stress_rate_row(i, material, S, L, strength_type, strength_params, dS_out):
 
 
 @nb.njit(cache=True, inline="always")
-def longitudinal_speed(c, g, rho):
-    """sqrt(c^2 + 4 G / (3 rho)) [m/s]: the longitudinal (uniaxial-strain) sound speed
-    from the bulk speed c [m/s], shear modulus g [Pa] and density rho [kg/m^3] (the
-    time-step and viscosity speed of solids; shared by the CPU and CUDA paths)."""
-    return math.sqrt(c * c + 4.0 * g / (3.0 * rho))
+def longitudinal_speed(c, g, rho, d):
+    """sqrt(c^2 + (1 - D) 4 G / (3 rho)) [m/s]: the longitudinal (uniaxial-strain) sound
+    speed from the bulk speed c [m/s], shear modulus g [Pa], density rho [kg/m^3] and
+    damage d (the time-step and viscosity speed of solids; shared by the CPU and CUDA
+    paths).  The damaged material's shear stiffness is (1 - D) G, as its deviatoric
+    stress is (1 - D) S (failure.damage; Benz & Asphaug 1994): a failed particle
+    (D >= 1) carries no shear wave and its speed is the bulk one.  Without that a failed
+    ring flung out in r-z, whose density falls as 1 / r, keeps sqrt(4 G / (3 rho)) growing
+    without bound and sets the run's time step (docs/ballistic_limit.md)."""
+    f = 1.0 - d
+    if f < 0.0:
+        f = 0.0
+    elif f > 1.0:
+        f = 1.0
+    return math.sqrt(c * c + f * (4.0 * g / (3.0 * rho)))
 
 
 def hel(K: float, G: float, Y: float) -> float:
