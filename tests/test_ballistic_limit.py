@@ -124,6 +124,32 @@ def test_bracket_ends_reported_without_bisection(tmp_path):
     assert len(rep["runs"]) == 2
 
 
+def test_a_run_that_stopped_early_stops_its_speed_unless_already_perforated(tmp_path):
+    """A blown-up run whose wall is not perforated has no verdict (the debris may not
+    have arrived): its speed stops with run_failed; a blown-up run with a hole counts."""
+    vs = [2000.0, 4000.0, 7000.0]
+
+    def runner(task):
+        res = fake_runner(task)
+        d, v = task["diameter"], task["velocity"]
+        if v == 4000.0 and 0.2e-3 < d < 3e-3:  # the first bisection run of 4 km/s blows up, held
+            res.update(status="failed", perforated=False)
+        if v == 7000.0 and d == 3e-3:  # the top end blows up after the wall was holed
+            res.update(status="failed")
+        return res
+
+    rep = bl.search(whipple_deck(), "projectile", "wall", vs, (0.2e-3, 3e-3), tmp_path,
+                    tolerance=0.1, runner=runner)
+    assert rep["status"] == ["converged", "run_failed", "converged"]
+    assert rep["critical_diameter"][1] is None and rep["critical_diameter"][0] is not None
+    runs4 = [r for r in rep["runs"] if r["velocity"] == 4000.0]
+    assert len(runs4) == 3  # the two ends and the failed midpoint, nothing after it
+    assert rep["failed_run"][1] == str(tmp_path / bl.run_name(4000.0, 1.6e-3))
+    assert rep["failed_run"][0] is None and rep["failed_run"][2] is None
+    assert rep["critical_diameter"][2] == pytest.approx(f_crit(7000.0), rel=0.1)
+    assert json.loads((tmp_path / bl.RESULT_JSON).read_text())["status"][1] == "run_failed"
+
+
 def test_json_schema_and_picture(tmp_path):
     rep = bl.search(whipple_deck(), "projectile", "wall", [3000.0, 6000.0], (0.2e-3, 3e-3),
                     tmp_path, runner=fake_runner, progress=True)  # the rich display too

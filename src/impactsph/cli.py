@@ -392,10 +392,11 @@ def cmd_ballistic_limit(args) -> int:
         except DeckError as err:  # e.g. a diameter whose sphere the deck cannot hold
             return _input_error(f"ballistic-limit: a run's deck: {err}")
         if not args.quiet:
-            for v, d, st in zip(report["velocities"], report["critical_diameter"],
-                                report["status"]):
+            for v, d, st, bad in zip(report["velocities"], report["critical_diameter"],
+                                     report["status"], report["failed_run"]):
                 dc = "-" if d is None else f"{d:.4g} m"
-                print(f"impactsph: v = {v:g} m/s: critical diameter {dc} ({st})", file=sys.stderr)
+                why = f": {bad} stopped early, wall not perforated" if bad else ""
+                print(f"impactsph: v = {v:g} m/s: critical diameter {dc} ({st}{why})", file=sys.stderr)
         print(out / bl.RESULT_JSON)
         return EXIT_OK
 

@@ -14,6 +14,13 @@ the nearest other body's shape) stays where the deck has it, the centre moves
 so that the sphere of diameter d still touches that point; the velocity is V
 along the deck velocity's direction.  Everything else is the deck's.
 
+A run that stopped before its end (status other than ``completed``: a blow-up,
+a time step below its floor) gives a verdict only when the wall is already
+perforated at its last good state (a hole does not close); otherwise its speed
+stops with status ``run_failed`` (critical diameter null, the run named in
+``failed_run``) instead of counting a wall the debris had not yet reached as
+held.
+
 Reuse: a run directory whose ``deck.toml`` is the same text and whose
 ``summary.json`` says ``completed`` is not run again (its verdict is read from
 its ``perforation.json``, or recomputed).
@@ -227,6 +234,7 @@ class _Search:
     hi: float = 0.0
     verdicts: dict[float, bool] = field(default_factory=dict)
     status: str = "running"
+    failed_run: str | None = None
 
     def __post_init__(self):
         self.lo, self.hi = self.dmin, self.dmax
@@ -258,6 +266,11 @@ class _Search:
             self.hi = d
         else:
             self.lo = d
+
+    def fail(self, run_dir: str) -> None:
+        """A run without a verdict (stopped early, wall not perforated): stop this speed."""
+        self.status = "run_failed"
+        self.failed_run = run_dir
 
     @property
     def bracket(self) -> list[float | None]:
@@ -334,8 +347,13 @@ def search(deck: dict, projectile: str, rear_wall: str, velocities: list[float],
                 k, d = pending.pop(f)
                 res = f.result()
                 runs.append(res)
-                searches[k].record(d, res["perforated"])
-                submit(k)  # (sets the status when this speed is done)
+                s = searches[k]
+                if s.status == "running":  # (a speed stopped by a failed run ignores the rest)
+                    if res.get("status") != "completed" and not res["perforated"]:
+                        s.fail(res["run_dir"])  # no verdict: the debris may not have arrived
+                    else:
+                        s.record(d, res["perforated"])
+                        submit(k)  # (sets the status when this speed is done)
                 if bar:
                     bar.update(k, res)
     finally:
@@ -348,6 +366,7 @@ def search(deck: dict, projectile: str, rear_wall: str, velocities: list[float],
         "brackets": [s.bracket for s in searches],
         "runs": runs,
         "status": [s.status for s in searches],
+        "failed_run": [s.failed_run for s in searches],
         "tolerance": tolerance,
         "diameters": [dmin, dmax],
         "projectile": projectile,
