@@ -35,12 +35,8 @@ from .io.stats import StatsWriter
 from .io.summary import write_summary
 from .io.vtk import PVD_NAME, SNAPSHOT_DIR, PvdCollection, write_grid, write_vtu
 from .neighbors import row_length_histogram, row_length_summary
+from .runstatus import COMPLETED, FAILED, INTERRUPTED, NumericalFailure, is_finite_state, threads
 from .state import State
-
-# The status words of summary.json (also exported by simulation.py).
-COMPLETED = "completed"
-FAILED = "failed"
-INTERRUPTED = "interrupted"
 
 STATS_COLUMNS = [
     "step", "time", "dt", "particles", "kinetic_energy", "internal_energy", "total_energy",
@@ -369,8 +365,6 @@ class RunDriver:
         }
 
     def make_summary(self, s: State, status: str, reason, wall: float) -> dict:
-        from .simulation import threads
-
         sim = self.sim
         with np.errstate(all="ignore"):
             c = sim.conserved(s)
@@ -427,8 +421,6 @@ class RunDriver:
 
     def _check_state(self, new: State) -> None:
         """Raise NumericalFailure if the new state is unusable."""
-        from .simulation import NumericalFailure, is_finite_state
-
         sim = self.sim
         check = getattr(sim.solver, "check_state", None)  # the CUDA solver's, on the device
         if check is not None:
@@ -583,8 +575,6 @@ class RunDriver:
                 self.stats.close()
 
     def _loop(self, state: State, end, events, ck_events, max_steps, t_wall0) -> dict:
-        from .simulation import NumericalFailure
-
         numerical_errors = (NumericalFailure,) + NUMERICAL_ERRORS
         sim = self.sim
         solver = sim.solver

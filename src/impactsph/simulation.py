@@ -4,27 +4,18 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import sys
 import time as _time
 from pathlib import Path
 
-import numba
 import numpy as np
 
 from .deck import Deck, load_deck
 from .engine import Solver, SolverOptions
 from .materials.table import EOS_JWL, JWL_E0
+from .runstatus import COMPLETED, FAILED, INTERRUPTED, NumericalFailure, is_finite_state, threads
 from .setup import build_state
 from .state import State
-
-FAILED = "failed"
-COMPLETED = "completed"
-INTERRUPTED = "interrupted"
-
-
-class NumericalFailure(RuntimeError):
-    """Raised inside the loop when the new state is unusable."""
 
 
 def _pad3(a: np.ndarray) -> np.ndarray:
@@ -148,33 +139,5 @@ class Simulation:
         return driver.run(end_time=end_time, max_steps=max_steps, resume=resume)
 
 
-def threads() -> int:
-    return int(numba.get_num_threads())
-
-
-def install_signal_handlers(sim: Simulation):
-    """SIGINT/SIGTERM set a flag; the loop stops cleanly at the next step."""
-
-    def handler(signum, frame):
-        sim._stop_signal = signum
-
-    old = {}
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            old[sig] = signal.signal(sig, handler)
-        except ValueError:  # not in the main thread
-            pass
-    return old
-
-
-def restore_signal_handlers(old):
-    for sig, h in old.items():
-        signal.signal(sig, h)
-
-
-def is_finite_state(s: State) -> bool:
-    return bool(np.isfinite(s.x).all() and np.isfinite(s.v).all() and np.isfinite(s.e).all()
-                and np.isfinite(s.rho).all() and np.all(s.rho > 0.0) and np.isfinite(s.S).all())
-
-
-__all__ = ["Simulation", "NumericalFailure", "threads", "math", "sys", "_time"]
+__all__ = ["Simulation", "NumericalFailure", "is_finite_state", "threads", "COMPLETED", "FAILED",
+           "INTERRUPTED", "math", "sys", "_time"]

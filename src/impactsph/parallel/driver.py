@@ -23,6 +23,7 @@ import numpy as np
 from ..driver import RunDriver
 from ..io.summary import write_summary
 from ..neighbors import row_length_histogram, row_length_summary
+from ..runstatus import NumericalFailure, is_finite_state
 from ..state import State
 from .comm import allreduce_max_int, allreduce_sum, allreduce_sum_int
 from .io import collective, write_checkpoint_gathered, write_snapshot_pieces
@@ -86,8 +87,6 @@ class ParallelRunDriver(RunDriver):
         sim._stop_signal = agreed if agreed else None
 
     def _check_state(self, new: State) -> None:
-        from ..simulation import NumericalFailure, is_finite_state
-
         sim = self.sim
         bad_value = not is_finite_state(new)
         out = bool(new.n) and bool(np.max(np.abs(new.x - sim._center[None, :])) > sim._bound)
