@@ -105,6 +105,25 @@ def test_failed_particles_carry_no_deviatoric_stress(vm_spall_run):
     assert np.abs(s.S[~failed]).max() > 1.0e7  # the intact material does carry shear
 
 
+def test_failed_particles_signal_at_the_bulk_speed(vm_spall_run):
+    """The stored sound speed after a step (time steps, viscosity): the bulk speed where
+    failed (no shear stiffness), sqrt(c_b^2 + 4 G / (3 rho)) where intact."""
+    from impactsph.engine import Solver, SolverOptions
+    from impactsph.materials.table import build_material_table
+
+    s, _, _, _ = vm_spall_run
+    failed = s.damage >= 1.0
+    assert failed.any() and (~failed).any()
+    deck = load_deck(_plate_impact(1.0e9, strength=VM))
+    solver = Solver(SolverOptions(dim=1), build_material_table(deck.resolved_materials()), [])
+    _, cb = solver.bulk_equation_of_state(s.material, s.rho, s.e, s.burn_fraction)
+    G = VM["shear_modulus"]
+    assert np.allclose(s.c[failed], cb[failed], rtol=1e-12)
+    assert np.allclose(s.c[~failed], np.sqrt(cb[~failed] ** 2 + 4.0 * G / (3.0 * s.rho[~failed])),
+                       rtol=1e-12)
+    assert np.all(s.c[failed] < 0.95 * np.sqrt(cb[failed] ** 2 + 4.0 * G / (3.0 * s.rho[failed])))
+
+
 def test_johnson_cook_with_a_spall_strength_spalls_at_the_mid_plane(vm_spall_run):
     """A Johnson-Cook failure whose strain to failure (D1 = 2, the other D's 0) the
     plate impact's plastic strain (about 0.05) never reaches: alone it leaves the
