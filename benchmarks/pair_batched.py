@@ -32,7 +32,7 @@ import numpy as np
 import step_throughput as stp  # benchmarks/, the script's own folder
 
 from impactsph import Simulation, engine
-from impactsph.physics import rates
+from impactsph.physics import rates, rates_batched
 
 
 def rz_deck(n: int) -> dict:
@@ -62,6 +62,24 @@ def capture(deck: dict, steps: int = 3):
     return seen["call"]
 
 
+def general(b, k) -> None:
+    """A gas's rates through the general batched loop (deviator and artificial-stress
+    rows, flags 0), as compute_rates ran it before the gas loop (``rates_plain_gas``)."""
+    (n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, _kernel, alpha, beta,
+     _as_n, xsph, _use_as, _cg, _binv, _ck, drho, dv, de, L, vx, mu) = b[:28]
+    wsum = b[28] if len(b) > 28 else k.get("wsum")
+    wsum = rates._NO_WSUM if wsum is None else wsum
+    coef = rates._rate_coefficients(S, p, rho, mass)
+    radius = k.get("radius")
+    if radius is not None:
+        rates_batched.rates_axisymmetric(n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets,
+                                         indices, alpha, beta, xsph, 0, radius, drho, dv, de, L,
+                                         vx, mu, wsum)
+    else:
+        rates_batched.rates_plain(n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
+                                  alpha, beta, xsph, 0, drho, dv, de, L, vx, mu, wsum)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--case", choices=["solid", "hydro"], default="solid")
@@ -79,10 +97,16 @@ def main(argv=None) -> int:
     a, k = capture(deck)
     a = list(a)
     outs = a[22:28]  # drho, dv, de, L, vx, mu
-    res = {name: [np.empty_like(o) for o in outs] for name in ("scalar", "batched")}
+    S, use_as = a[8], a[18]
+    gas = not S.any() and not use_as
+    variants = ("scalar", "batched", "general") if gas else ("scalar", "batched")
+    res = {name: [np.empty_like(o) for o in outs] for name in variants}
 
     def call(name):
         b = a[:22] + res[name] + a[28:]
+        if name == "general":  # a gas through the general batched loop (the code before the gas loop)
+            general(b, k)
+            return
         rates.compute_rates(*b, **{**k, "batched": name == "batched"})
 
     for name in res:  # compile / warm
@@ -108,7 +132,9 @@ def main(argv=None) -> int:
     med = {name: statistics.median(v) for name, v in ms.items()}
     print(json.dumps({**label, "particles": int(n_real), "threads": threads,
                       "median_ms": {n: round(v, 2) for n, v in med.items()},
-                      "scalar_over_batched": round(med["scalar"] / med["batched"], 3)}))
+                      "scalar_over_batched": round(med["scalar"] / med["batched"], 3),
+                      **({"general_over_batched": round(med["general"] / med["batched"], 3)}
+                         if gas else {})}))
     return 0
 
 

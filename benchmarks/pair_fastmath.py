@@ -37,9 +37,14 @@ from impactsph.physics import rates
 def _strict_plain(n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
                   kernel, alpha, beta, as_n, xsph_eps, flags, rzr,
                   binv, drho, dv, de, L, vxsph, mu_max, wsum):
-    rates._rates_rows(n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel,
-                      alpha, beta, as_n, xsph_eps, flags, rzr, binv, rates.MODE_PLAIN, drho, dv,
-                      de, L, vxsph, mu_max, wsum)
+    if x.shape[1] == 3:
+        rates._rates_rows(n_real, 3, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
+                          kernel, alpha, beta, as_n, xsph_eps, flags, rzr, binv, rates.MODE_PLAIN,
+                          drho, dv, de, L, vxsph, mu_max, wsum)
+    else:
+        rates._rates_rows(n_real, 2, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
+                          kernel, alpha, beta, as_n, xsph_eps, flags, rzr, binv, rates.MODE_PLAIN,
+                          drho, dv, de, L, vxsph, mu_max, wsum)
 
 
 @nb.njit(cache=False, parallel=True)

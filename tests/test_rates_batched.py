@@ -77,13 +77,36 @@ def test_batched_loop_equals_scalar_loop(dim, variant):
         assert not b["vx"].any()
 
 
-@pytest.mark.parametrize("damage", [False, True])
-def test_batched_loop_equals_scalar_loop_in_rz(damage):
-    s, radius = rz_set(7, damage=damage)
+@pytest.mark.parametrize("variant", ["plain", "damage", "gas"])
+def test_batched_loop_equals_scalar_loop_in_rz(variant):
+    s, radius = rz_set(7, damage=variant == "damage")
+    if variant == "gas":
+        s["S"][:] = 0.0
     assert (radius[s["n"]:] < 0).all() and (radius[:s["n"]] > 0).all()
-    a = evaluate(s, False, radius=radius)
-    b = evaluate(s, True, radius=radius)
+    a = evaluate(s, False, radius=radius, use_as=variant != "gas")
+    b = evaluate(s, True, radius=radius, use_as=variant != "gas")
     assert_close(a, b, 1e-12)
+
+
+@pytest.mark.parametrize("geometry", ["planar", "axisymmetric"])
+def test_a_gas_takes_the_gas_loop_and_a_solid_does_not(geometry, monkeypatch):
+    # S = 0 everywhere and no artificial stress: rates_*_gas (the scalar pair stress);
+    # a deviator anywhere, or the artificial stress, keeps the general loop
+    if geometry == "planar":
+        s, radius, name = random_set(3, 21), None, "rates_plain_gas"
+    else:
+        (s, radius), name = rz_set(22), "rates_axisymmetric_gas"
+    calls = []
+    original = getattr(rates_batched, name)
+    monkeypatch.setattr(rates_batched, name, lambda *a: (calls.append(1), original(*a)))
+    evaluate(s, True, radius=radius, use_as=False)
+    evaluate(s, True, radius=radius, use_as=True)
+    assert not calls
+    s["S"][:] = 0.0
+    evaluate(s, True, radius=radius, use_as=True)
+    assert not calls
+    evaluate(s, True, radius=radius, use_as=False)
+    assert len(calls) == 1
 
 
 @pytest.mark.parametrize("dim", [1, 2, 3])
@@ -140,15 +163,18 @@ def test_options_outside_the_batched_loop_take_the_scalar_one():
 def test_batched_loop_is_independent_of_the_thread_count():
     s3 = random_set(3, 8, damage=True)
     srz, radius = rz_set(9)
+    gas = random_set(2, 10)
+    gas["S"][:] = 0.0
     before = numba.get_num_threads()
     try:
         res = []
         for threads in (1, 2):
             numba.set_num_threads(threads)
-            res.append((evaluate(s3, True), evaluate(srz, True, radius=radius)))
+            res.append((evaluate(s3, True), evaluate(srz, True, radius=radius),
+                        evaluate(gas, True, use_as=False)))
     finally:
         numba.set_num_threads(before)
-    for case in (0, 1):
+    for case in (0, 1, 2):
         for key in KEYS:
             assert np.array_equal(res[0][case][key], res[1][case][key]), (case, key)
 

@@ -598,8 +598,19 @@ def compute_rates(
         R = np.ascontiguousarray(np.column_stack((R[:, :6], damage)))
     if batched and rates_batched.applies(kernel, correct_kernel, correct_grad, use_astress, as_n):
         coef = _rate_coefficients(S, p, rho, mass)
+        deviator = bool(S.any())  # a gas: S = 0 everywhere
+        if not deviator and not use_astress:  # the gas loop: the scalar pair stress
+            if radius is not None:
+                rates_batched.rates_axisymmetric_gas(
+                    n_real, x, v, mass, rho, c, h, coef, offsets, indices, alpha, beta, xsph_eps,
+                    radius, drho, dv, de, L, vxsph, mu_max, wsum)
+            else:
+                rates_batched.rates_plain_gas(
+                    n_real, x, v, mass, rho, c, h, coef, offsets, indices, alpha, beta, xsph_eps,
+                    drho, dv, de, L, vxsph, mu_max, wsum)
+            return
         bflags = ((rates_batched.FLAG_ASTRESS if use_astress else 0)
-                  | (rates_batched.FLAG_DEVIATOR if S.any() else 0))  # a gas: S = 0
+                  | (rates_batched.FLAG_DEVIATOR if deviator else 0))
         if radius is not None:
             rates_batched.rates_axisymmetric(
                 n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices, alpha, beta,
@@ -640,50 +651,89 @@ def _rate_coefficients(S, p, rho, mass):
 
 @nb.njit(cache=True, inline="always")
 def _rates_rows(
-    n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
+    n_real, DIM, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
     kernel, alpha, beta, as_n, xsph_eps, flags, rzr,
     binv, MODE, drho, dv, de, L, vxsph, mu_max, wsum,
 ):
-    """The rows of all real particles, the dimension dispatched per call site
-    (inlined into the compiled loops below, MODE a constant in each)."""
-    dim = x.shape[1]
+    """The rows of all real particles (inlined into the compiled loops below, DIM and
+    MODE constants in each: one compiled loop per dimension and mode, so that a run
+    compiles only its own)."""
     coef = _rate_coefficients(S, p, rho, mass)
     for i in nb.prange(n_real):
-        if dim == 2:
-            _rates_row(i, 2, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                       kernel, alpha, beta, as_n, xsph_eps, flags,
-                       rzr, binv, MODE, drho, dv, de, L, vxsph, mu_max, wsum)
-        elif dim == 3:
-            _rates_row(i, 3, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                       kernel, alpha, beta, as_n, xsph_eps, flags,
-                       rzr, binv, MODE, drho, dv, de, L, vxsph, mu_max, wsum)
-        else:
-            _rates_row(i, 1, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                       kernel, alpha, beta, as_n, xsph_eps, flags,
-                       rzr, binv, MODE, drho, dv, de, L, vxsph, mu_max, wsum)
+        _rates_row(i, DIM, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
+                   kernel, alpha, beta, as_n, xsph_eps, flags,
+                   rzr, binv, MODE, drho, dv, de, L, vxsph, mu_max, wsum)
 
 
 @nb.njit(cache=True, parallel=True, fastmath=PAIR_FASTMATH)
-def _compute_rates_plain(
+def _plain_1d(
     n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
     kernel, alpha, beta, as_n, xsph_eps, flags, rzr,
     binv, drho, dv, de, L, vxsph, mu_max, wsum,
 ):
-    """compute_rates in the plane (or line, or space), plain kernel gradient."""
-    _rates_rows(n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel, alpha,
-                beta, as_n, xsph_eps, flags, rzr, binv, MODE_PLAIN, drho, dv, de, L,
+    """compute_rates in 1D, plain kernel gradient."""
+    _rates_rows(n_real, 1, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel,
+                alpha, beta, as_n, xsph_eps, flags, rzr, binv, MODE_PLAIN, drho, dv, de, L,
                 vxsph, mu_max, wsum)
 
 
 @nb.njit(cache=True, parallel=True, fastmath=PAIR_FASTMATH)
-def _compute_rates_corrected(
+def _plain_2d(
     n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
     kernel, alpha, beta, as_n, xsph_eps, flags, rzr,
     binv, drho, dv, de, L, vxsph, mu_max, wsum,
 ):
-    """compute_rates with correct_kernel = True."""
-    _rates_rows(n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel, alpha,
-                beta, as_n, xsph_eps, flags, rzr, binv, MODE_CORRECTED_KERNEL, drho, dv, de, L,
+    """compute_rates in 2D, plain kernel gradient."""
+    _rates_rows(n_real, 2, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel,
+                alpha, beta, as_n, xsph_eps, flags, rzr, binv, MODE_PLAIN, drho, dv, de, L,
+                vxsph, mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=PAIR_FASTMATH)
+def _plain_3d(
+    n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
+    kernel, alpha, beta, as_n, xsph_eps, flags, rzr,
+    binv, drho, dv, de, L, vxsph, mu_max, wsum,
+):
+    """compute_rates in 3D, plain kernel gradient."""
+    _rates_rows(n_real, 3, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel,
+                alpha, beta, as_n, xsph_eps, flags, rzr, binv, MODE_PLAIN, drho, dv, de, L,
+                vxsph, mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=PAIR_FASTMATH)
+def _corrected_1d(
+    n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
+    kernel, alpha, beta, as_n, xsph_eps, flags, rzr,
+    binv, drho, dv, de, L, vxsph, mu_max, wsum,
+):
+    """compute_rates in 1D with correct_kernel = True."""
+    _rates_rows(n_real, 1, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel,
+                alpha, beta, as_n, xsph_eps, flags, rzr, binv, MODE_CORRECTED_KERNEL, drho, dv, de, L,
+                vxsph, mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=PAIR_FASTMATH)
+def _corrected_2d(
+    n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
+    kernel, alpha, beta, as_n, xsph_eps, flags, rzr,
+    binv, drho, dv, de, L, vxsph, mu_max, wsum,
+):
+    """compute_rates in 2D with correct_kernel = True."""
+    _rates_rows(n_real, 2, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel,
+                alpha, beta, as_n, xsph_eps, flags, rzr, binv, MODE_CORRECTED_KERNEL, drho, dv, de, L,
+                vxsph, mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=PAIR_FASTMATH)
+def _corrected_3d(
+    n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices,
+    kernel, alpha, beta, as_n, xsph_eps, flags, rzr,
+    binv, drho, dv, de, L, vxsph, mu_max, wsum,
+):
+    """compute_rates in 3D with correct_kernel = True."""
+    _rates_rows(n_real, 3, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel,
+                alpha, beta, as_n, xsph_eps, flags, rzr, binv, MODE_CORRECTED_KERNEL, drho, dv, de, L,
                 vxsph, mu_max, wsum)
 
 
@@ -694,9 +744,24 @@ def _compute_rates_axisymmetric(
     binv, drho, dv, de, L, vxsph, mu_max, wsum,
 ):
     """compute_rates in r-z (the pair sums of physics/axisymmetric.py)."""
-    _rates_rows(n_real, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel, alpha,
-                beta, as_n, xsph_eps, flags, rzr, binv, MODE_AXISYMMETRIC, drho, dv, de, L,
+    _rates_rows(n_real, 2, x, v, mass, rho, p, c, h, S, R, spacing, offsets, indices, kernel,
+                alpha, beta, as_n, xsph_eps, flags, rzr, binv, MODE_AXISYMMETRIC, drho, dv, de, L,
                 vxsph, mu_max, wsum)
+
+
+_PLAIN = {1: _plain_1d, 2: _plain_2d, 3: _plain_3d}
+_CORRECTED = {1: _corrected_1d, 2: _corrected_2d, 3: _corrected_3d}
+
+
+def _compute_rates_plain(*args):
+    """compute_rates in the plane (or line, or space), plain kernel gradient (the
+    arguments of the compiled loops above; x is the second)."""
+    _PLAIN[args[1].shape[1]](*args)
+
+
+def _compute_rates_corrected(*args):
+    """compute_rates with correct_kernel = True."""
+    _CORRECTED[args[1].shape[1]](*args)
 
 
 @nb.njit(cache=True, parallel=True)

@@ -115,11 +115,15 @@ def _copy_voigt(DIM, buf, row, k, src, j):
 
 
 @nb.njit(cache=True, inline="always")
-def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
+def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
                  alpha, beta, xsph_eps, flags, rzr, buf,
                  drho, dv, de, L, vxsph, mu_max, wsum):
     """All sums of real particle i (rates._rates_row's, cubic spline, plain gradient).
-    DIM, MODE compile-time constants; buf (_FIELDS, LANES) scratch."""
+    DIM, MODE, GAS compile-time constants; buf (_FIELDS, LANES) scratch.
+
+    GAS: no deviatoric stress anywhere (S = 0 for every particle and ghost) and no
+    artificial stress: the pair stress is the scalar -(p_i / rho_i^2 + p_j / rho_j^2 + Pi_ij)
+    and only the fields it needs are copied."""
     RZ = MODE == MODE_AXISYMMETRIC
     NL = LANES if DIM == 3 else LANES_PLANE
     kappa2 = 4.0
@@ -149,8 +153,8 @@ def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
     s4 = coef[i, 4]
     s5 = coef[i, 5]
     as_mask = R.shape[1] > 6
-    astress_i = (flags & FLAG_ASTRESS) != 0 and not (as_mask and R[i, 6] != 0.0)
-    copy_dev = (flags & FLAG_DEVIATOR) != 0
+    astress_i = (not GAS) and (flags & FLAG_ASTRESS) != 0 and not (as_mask and R[i, 6] != 0.0)
+    copy_dev = (not GAS) and (flags & FLAG_DEVIATOR) != 0
     ri0 = 0.0
     ri1 = 0.0
     ri2 = 0.0
@@ -225,16 +229,17 @@ def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
             buf[_M, nl] = mass[j]
             buf[_RHO, nl] = rho[j]
             buf[_C, nl] = c[j]
-            buf[_SP, nl] = spacing[j]
-            if copy_dev:  # else S = 0 everywhere: the buffer's rows stay the zeros they are
-                _copy_voigt(DIM, buf, _S, nl, coef, j)
             buf[_P, nl] = coef[j, 6]
             buf[_VOL, nl] = coef[j, 7]
-            if astress_i and not (as_mask and R[j, 6] != 0.0):
-                buf[_AS, nl] = 1.0
-                _copy_voigt(DIM, buf, _R, nl, R, j)
-            else:
-                buf[_AS, nl] = 0.0
+            if not GAS:
+                buf[_SP, nl] = spacing[j]
+                if copy_dev:  # else S = 0 everywhere: the buffer's rows stay the zeros they are
+                    _copy_voigt(DIM, buf, _S, nl, coef, j)
+                if astress_i and not (as_mask and R[j, 6] != 0.0):
+                    buf[_AS, nl] = 1.0
+                    _copy_voigt(DIM, buf, _R, nl, R, j)
+                else:
+                    buf[_AS, nl] = 0.0
             if RZ:
                 buf[_RZ, nl] = rzr[j]
             nl += 1 if inside else 0
@@ -260,171 +265,255 @@ def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
             buf[_AS, k] = 0.0
             buf[_RZ, k] = ri_rz
         # phase 2: LANES pairs at once (branch-free: vectorised)
-        for k in range(NL):
-            d0 = buf[_D, k]
-            w0 = buf[_W, k]
-            r2 = d0 * d0
-            vdotx = w0 * d0
-            d1 = 0.0
-            w1 = 0.0
-            d2 = 0.0
-            w2 = 0.0
-            if DIM >= 2:
-                d1 = buf[_D + 1, k]
-                w1 = buf[_W + 1, k]
-                r2 += d1 * d1
-                vdotx += w1 * d1
-            if DIM == 3:
-                d2 = buf[_D + 2, k]
-                w2 = buf[_W + 2, k]
-                r2 += d2 * d2
-                vdotx += w2 * d2
-            hij = buf[_H, k]
-            r = math.sqrt(r2)
-            hinv = 1.0 / hij
-            q = r * hinv
-            hinv_d = hinv
-            if DIM >= 2:
-                hinv_d *= hinv
-            if DIM == 3:
-                hinv_d *= hinv
-            wq = _w_cubic(q)
-            fac = norm * hinv_d * hinv * _dw_cubic(q) / r
-            g0 = fac * d0
-            g1 = fac * d1
-            g2 = fac * d2
-            vdotgrad = w0 * g0 + w1 * g1 + w2 * g2
-            mj = buf[_M, k]
-            rhoj = buf[_RHO, k]
-            wi = 1.0
-            wv = 1.0
-            if RZ:
-                rzj = buf[_RZ, k]
-                wi = abs(rzj) * inv_ri
-                wv = 0.5 + 0.5 * wi
-                img = mj * wi * (s0 * g0 + s3 * g1)
-                axis_r -= (2.0 * img) if rzj < 0.0 else 0.0
-                acc_rho += mj * (rzj * inv_ri) * vdotgrad
-            else:
-                acc_rho += mj * vdotgrad
-            volj = buf[_VOL, k]
-            sa0 = volj * w0
-            l00 -= sa0 * g0
-            if DIM >= 2:
-                sa1 = volj * w1
-                l01 -= sa0 * g1
-                l10 -= sa1 * g0
-                l11 -= sa1 * g1
-            if DIM == 3:
-                sa2 = volj * w2
-                l02 -= sa0 * g2
-                l12 -= sa1 * g2
-                l20 -= sa2 * g0
-                l21 -= sa2 * g1
-                l22 -= sa2 * g2
-            # Monaghan's viscosity for an approaching pair (rates._monaghan_pi)
-            mu = hij * vdotx / (r2 + 0.01 * hij * hij)
-            rho_ij = 0.5 * (rhoi + rhoj)
-            c_ij = 0.5 * (ci + buf[_C, k])
-            approaching = vdotx < 0.0
-            pi_visc = ((-alpha * c_ij * mu + beta * mu * mu) / rho_ij) if approaching else 0.0
-            buf[_MU, k] = -mu if approaching else 0.0
-            if RZ:
-                pi_visc *= wv
-            pj = buf[_P, k] + pi_visc
-            half_pi = 0.5 * pi_visc
-            u0 = s0
-            u1 = s1
-            u3 = s3
-            if RZ:
-                u0 = wi * s0
-                u1 = wi * s1
-                u3 = wi * s3
-            t0 = u0 + buf[_S, k] - pj
-            o0 = u0 - half_pi
-            t1 = 0.0
-            o1 = 0.0
-            t3 = 0.0
-            o3 = u3
-            t2 = 0.0
-            o2 = 0.0
-            t4 = 0.0
-            o4 = s4
-            t5 = 0.0
-            o5 = s5
-            if DIM >= 2:
-                t1 = u1 + buf[_S + 1, k] - pj
-                o1 = u1 - half_pi
-                t3 = u3 + buf[_S + 3, k]
-            if DIM == 3:
-                t2 = s2 + buf[_S + 2, k] - pj
-                o2 = s2 - half_pi
-                t4 = s4 + buf[_S + 4, k]
-                t5 = s5 + buf[_S + 5, k]
-            # Monaghan's artificial stress f^n (R_i + R_j), n = 4 (rates._rates_row)
-            dpq = 0.5 * (spi + buf[_SP, k]) * hinv
-            wdp = _w_cubic(dpq)
-            act = (buf[_AS, k] != 0.0) and (wdp > 0.0)
-            f = wq / (wdp if act else 1.0)
-            f2 = f * f
-            fn = (f2 * f2) if act else 0.0
-            if RZ:
-                q0 = ri0 + buf[_R, k]
-                q1 = ri1 + buf[_R + 1, k]
-                q3 = ri3 + buf[_R + 3, k]
-                far = fn * (q0 * g0 + q3 * g1)
-                faz = fn * (q3 * g0 + q1 * g1)
-                av0 += mj * far
-                av1 += mj * wv * faz
-                acc_e -= mj * wv * fn * (w0 * (ri0 * g0 + ri3 * g1) + w1 * (ri3 * g0 + ri1 * g1))
-                acc_e -= vi0 * mj * (1.0 - wv) * far
-            else:
-                t0 += fn * (ri0 + buf[_R, k])
-                o0 += fn * ri0
+        if GAS:  # the scalar pair stress of a gas (this function's docstring)
+            for k in range(NL):
+                d0 = buf[_D, k]
+                w0 = buf[_W, k]
+                r2 = d0 * d0
+                vdotx = w0 * d0
+                d1 = 0.0
+                w1 = 0.0
+                d2 = 0.0
+                w2 = 0.0
                 if DIM >= 2:
-                    t1 += fn * (ri1 + buf[_R + 1, k])
-                    o1 += fn * ri1
-                    t3 += fn * (ri3 + buf[_R + 3, k])
-                    o3 += fn * ri3
+                    d1 = buf[_D + 1, k]
+                    w1 = buf[_W + 1, k]
+                    r2 += d1 * d1
+                    vdotx += w1 * d1
                 if DIM == 3:
-                    t2 += fn * (ri2 + buf[_R + 2, k])
-                    o2 += fn * ri2
-                    t4 += fn * (ri4 + buf[_R + 4, k])
-                    o4 += fn * ri4
-                    t5 += fn * (ri5 + buf[_R + 5, k])
-                    o5 += fn * ri5
-            # T . grad and v_ij . own . grad (Voigt: xy = 3, yz = 4, zx = 5)
-            if DIM == 1:
-                f0 = t0 * g0
-                f1 = 0.0
-                f2_ = 0.0
-                e0 = o0 * g0
-                e1 = 0.0
-                e2 = 0.0
-            elif DIM == 2:
-                f0 = t0 * g0 + t3 * g1
-                f1 = t3 * g0 + t1 * g1
-                f2_ = 0.0
-                e0 = o0 * g0 + o3 * g1
-                e1 = o3 * g0 + o1 * g1
-                e2 = 0.0
-            else:
-                f0 = t0 * g0 + t3 * g1 + t5 * g2
-                f1 = t3 * g0 + t1 * g1 + t4 * g2
-                f2_ = t5 * g0 + t4 * g1 + t2 * g2
-                e0 = o0 * g0 + o3 * g1 + o5 * g2
-                e1 = o3 * g0 + o1 * g1 + o4 * g2
-                e2 = o5 * g0 + o4 * g1 + o2 * g2
-            av0 += mj * f0
-            av1 += mj * f1
-            av2 += mj * f2_
-            acc_e -= mj * (w0 * e0 + w1 * e1 + w2 * e2)
-            wij = norm * hinv_d * wq
-            acc_w += wij
-            cx = xsph_eps * mj / rho_ij
-            ax0 -= cx * w0 * wij
-            ax1 -= cx * w1 * wij
-            ax2 -= cx * w2 * wij
+                    d2 = buf[_D + 2, k]
+                    w2 = buf[_W + 2, k]
+                    r2 += d2 * d2
+                    vdotx += w2 * d2
+                hij = buf[_H, k]
+                r = math.sqrt(r2)
+                hinv = 1.0 / hij
+                q = r * hinv
+                hinv_d = hinv
+                if DIM >= 2:
+                    hinv_d *= hinv
+                if DIM == 3:
+                    hinv_d *= hinv
+                wq = _w_cubic(q)
+                fac = norm * hinv_d * hinv * _dw_cubic(q) / r
+                g0 = fac * d0
+                g1 = fac * d1
+                g2 = fac * d2
+                vdotgrad = w0 * g0 + w1 * g1 + w2 * g2
+                mj = buf[_M, k]
+                rhoj = buf[_RHO, k]
+                u0 = s0
+                wv = 1.0
+                if RZ:
+                    rzj = buf[_RZ, k]
+                    wi = abs(rzj) * inv_ri
+                    wv = 0.5 + 0.5 * wi
+                    u0 = wi * s0
+                    axis_r -= (2.0 * mj * u0 * g0) if rzj < 0.0 else 0.0
+                    acc_rho += mj * (rzj * inv_ri) * vdotgrad
+                else:
+                    acc_rho += mj * vdotgrad
+                volj = buf[_VOL, k]
+                sa0 = volj * w0
+                l00 -= sa0 * g0
+                if DIM >= 2:
+                    sa1 = volj * w1
+                    l01 -= sa0 * g1
+                    l10 -= sa1 * g0
+                    l11 -= sa1 * g1
+                if DIM == 3:
+                    sa2 = volj * w2
+                    l02 -= sa0 * g2
+                    l12 -= sa1 * g2
+                    l20 -= sa2 * g0
+                    l21 -= sa2 * g1
+                    l22 -= sa2 * g2
+                mu = hij * vdotx / (r2 + 0.01 * hij * hij)
+                rho_ij = 0.5 * (rhoi + rhoj)
+                c_ij = 0.5 * (ci + buf[_C, k])
+                approaching = vdotx < 0.0
+                pi_visc = ((-alpha * c_ij * mu + beta * mu * mu) / rho_ij) if approaching else 0.0
+                buf[_MU, k] = -mu if approaching else 0.0
+                if RZ:
+                    pi_visc *= wv
+                t = u0 - (buf[_P, k] + pi_visc)
+                o = u0 - 0.5 * pi_visc
+                av0 += mj * t * g0
+                av1 += mj * t * g1
+                av2 += mj * t * g2
+                acc_e -= mj * o * vdotgrad
+                wij = norm * hinv_d * wq
+                acc_w += wij
+                cx = xsph_eps * mj / rho_ij
+                ax0 -= cx * w0 * wij
+                ax1 -= cx * w1 * wij
+                ax2 -= cx * w2 * wij
+        else:
+            for k in range(NL):
+                d0 = buf[_D, k]
+                w0 = buf[_W, k]
+                r2 = d0 * d0
+                vdotx = w0 * d0
+                d1 = 0.0
+                w1 = 0.0
+                d2 = 0.0
+                w2 = 0.0
+                if DIM >= 2:
+                    d1 = buf[_D + 1, k]
+                    w1 = buf[_W + 1, k]
+                    r2 += d1 * d1
+                    vdotx += w1 * d1
+                if DIM == 3:
+                    d2 = buf[_D + 2, k]
+                    w2 = buf[_W + 2, k]
+                    r2 += d2 * d2
+                    vdotx += w2 * d2
+                hij = buf[_H, k]
+                r = math.sqrt(r2)
+                hinv = 1.0 / hij
+                q = r * hinv
+                hinv_d = hinv
+                if DIM >= 2:
+                    hinv_d *= hinv
+                if DIM == 3:
+                    hinv_d *= hinv
+                wq = _w_cubic(q)
+                fac = norm * hinv_d * hinv * _dw_cubic(q) / r
+                g0 = fac * d0
+                g1 = fac * d1
+                g2 = fac * d2
+                vdotgrad = w0 * g0 + w1 * g1 + w2 * g2
+                mj = buf[_M, k]
+                rhoj = buf[_RHO, k]
+                wi = 1.0
+                wv = 1.0
+                if RZ:
+                    rzj = buf[_RZ, k]
+                    wi = abs(rzj) * inv_ri
+                    wv = 0.5 + 0.5 * wi
+                    img = mj * wi * (s0 * g0 + s3 * g1)
+                    axis_r -= (2.0 * img) if rzj < 0.0 else 0.0
+                    acc_rho += mj * (rzj * inv_ri) * vdotgrad
+                else:
+                    acc_rho += mj * vdotgrad
+                volj = buf[_VOL, k]
+                sa0 = volj * w0
+                l00 -= sa0 * g0
+                if DIM >= 2:
+                    sa1 = volj * w1
+                    l01 -= sa0 * g1
+                    l10 -= sa1 * g0
+                    l11 -= sa1 * g1
+                if DIM == 3:
+                    sa2 = volj * w2
+                    l02 -= sa0 * g2
+                    l12 -= sa1 * g2
+                    l20 -= sa2 * g0
+                    l21 -= sa2 * g1
+                    l22 -= sa2 * g2
+                # Monaghan's viscosity for an approaching pair (rates._monaghan_pi)
+                mu = hij * vdotx / (r2 + 0.01 * hij * hij)
+                rho_ij = 0.5 * (rhoi + rhoj)
+                c_ij = 0.5 * (ci + buf[_C, k])
+                approaching = vdotx < 0.0
+                pi_visc = ((-alpha * c_ij * mu + beta * mu * mu) / rho_ij) if approaching else 0.0
+                buf[_MU, k] = -mu if approaching else 0.0
+                if RZ:
+                    pi_visc *= wv
+                pj = buf[_P, k] + pi_visc
+                half_pi = 0.5 * pi_visc
+                u0 = s0
+                u1 = s1
+                u3 = s3
+                if RZ:
+                    u0 = wi * s0
+                    u1 = wi * s1
+                    u3 = wi * s3
+                t0 = u0 + buf[_S, k] - pj
+                o0 = u0 - half_pi
+                t1 = 0.0
+                o1 = 0.0
+                t3 = 0.0
+                o3 = u3
+                t2 = 0.0
+                o2 = 0.0
+                t4 = 0.0
+                o4 = s4
+                t5 = 0.0
+                o5 = s5
+                if DIM >= 2:
+                    t1 = u1 + buf[_S + 1, k] - pj
+                    o1 = u1 - half_pi
+                    t3 = u3 + buf[_S + 3, k]
+                if DIM == 3:
+                    t2 = s2 + buf[_S + 2, k] - pj
+                    o2 = s2 - half_pi
+                    t4 = s4 + buf[_S + 4, k]
+                    t5 = s5 + buf[_S + 5, k]
+                # Monaghan's artificial stress f^n (R_i + R_j), n = 4 (rates._rates_row)
+                dpq = 0.5 * (spi + buf[_SP, k]) * hinv
+                wdp = _w_cubic(dpq)
+                act = (buf[_AS, k] != 0.0) and (wdp > 0.0)
+                f = wq / (wdp if act else 1.0)
+                f2 = f * f
+                fn = (f2 * f2) if act else 0.0
+                if RZ:
+                    q0 = ri0 + buf[_R, k]
+                    q1 = ri1 + buf[_R + 1, k]
+                    q3 = ri3 + buf[_R + 3, k]
+                    far = fn * (q0 * g0 + q3 * g1)
+                    faz = fn * (q3 * g0 + q1 * g1)
+                    av0 += mj * far
+                    av1 += mj * wv * faz
+                    acc_e -= mj * wv * fn * (w0 * (ri0 * g0 + ri3 * g1) + w1 * (ri3 * g0 + ri1 * g1))
+                    acc_e -= vi0 * mj * (1.0 - wv) * far
+                else:
+                    t0 += fn * (ri0 + buf[_R, k])
+                    o0 += fn * ri0
+                    if DIM >= 2:
+                        t1 += fn * (ri1 + buf[_R + 1, k])
+                        o1 += fn * ri1
+                        t3 += fn * (ri3 + buf[_R + 3, k])
+                        o3 += fn * ri3
+                    if DIM == 3:
+                        t2 += fn * (ri2 + buf[_R + 2, k])
+                        o2 += fn * ri2
+                        t4 += fn * (ri4 + buf[_R + 4, k])
+                        o4 += fn * ri4
+                        t5 += fn * (ri5 + buf[_R + 5, k])
+                        o5 += fn * ri5
+                # T . grad and v_ij . own . grad (Voigt: xy = 3, yz = 4, zx = 5)
+                if DIM == 1:
+                    f0 = t0 * g0
+                    f1 = 0.0
+                    f2_ = 0.0
+                    e0 = o0 * g0
+                    e1 = 0.0
+                    e2 = 0.0
+                elif DIM == 2:
+                    f0 = t0 * g0 + t3 * g1
+                    f1 = t3 * g0 + t1 * g1
+                    f2_ = 0.0
+                    e0 = o0 * g0 + o3 * g1
+                    e1 = o3 * g0 + o1 * g1
+                    e2 = 0.0
+                else:
+                    f0 = t0 * g0 + t3 * g1 + t5 * g2
+                    f1 = t3 * g0 + t1 * g1 + t4 * g2
+                    f2_ = t5 * g0 + t4 * g1 + t2 * g2
+                    e0 = o0 * g0 + o3 * g1 + o5 * g2
+                    e1 = o3 * g0 + o1 * g1 + o4 * g2
+                    e2 = o5 * g0 + o4 * g1 + o2 * g2
+                av0 += mj * f0
+                av1 += mj * f1
+                av2 += mj * f2_
+                acc_e -= mj * (w0 * e0 + w1 * e1 + w2 * e2)
+                wij = norm * hinv_d * wq
+                acc_w += wij
+                cx = xsph_eps * mj / rho_ij
+                ax0 -= cx * w0 * wij
+                ax1 -= cx * w1 * wij
+                ax2 -= cx * w2 * wij
         for k in range(NL):
             if buf[_MU, k] > mumax:
                 mumax = buf[_MU, k]
@@ -462,44 +551,110 @@ def _batched_row(i, DIM, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
 
 
 @nb.njit(cache=True, inline="always")
-def _batched_rows(n_real, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                  alpha, beta, xsph_eps, flags, rzr,
+def _batched_rows(n_real, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, offsets,
+                  indices, alpha, beta, xsph_eps, flags, rzr,
                   drho, dv, de, L, vxsph, mu_max, wsum):
-    dim = x.shape[1]
+    """Every real particle's row, blocks of _BLOCK rows per parallel task (one scratch
+    buffer each); DIM, MODE, GAS compile-time constants."""
     n_blocks = (n_real + _BLOCK - 1) // _BLOCK
     for blk in nb.prange(n_blocks):
         buf = np.zeros((_FIELDS, LANES))
         for i in range(blk * _BLOCK, min(n_real, (blk + 1) * _BLOCK)):
-            if dim == 3:
-                _batched_row(i, 3, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
-                             indices, alpha, beta, xsph_eps, flags, rzr, buf,
-                             drho, dv, de, L, vxsph, mu_max, wsum)
-            elif dim == 2:
-                _batched_row(i, 2, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
-                             indices, alpha, beta, xsph_eps, flags, rzr, buf,
-                             drho, dv, de, L, vxsph, mu_max, wsum)
-            else:
-                _batched_row(i, 1, MODE, x, v, mass, rho, c, h, R, spacing, coef, offsets,
-                             indices, alpha, beta, xsph_eps, flags, rzr, buf,
-                             drho, dv, de, L, vxsph, mu_max, wsum)
+            _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, offsets,
+                         indices, alpha, beta, xsph_eps, flags, rzr, buf,
+                         drho, dv, de, L, vxsph, mu_max, wsum)
 
 
 @nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
+def _plain_1d(
+        n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices, alpha, beta,
+        xsph_eps, flags, drho, dv, de, L, vxsph, mu_max, wsum):
+    _batched_rows(n_real, 1, MODE_PLAIN, False, x, v, mass, rho, c, h, R, spacing, coef,
+                  offsets, indices, alpha, beta, xsph_eps, flags, mass, drho, dv, de, L, vxsph,
+                  mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
+def _plain_2d(
+        n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices, alpha, beta,
+        xsph_eps, flags, drho, dv, de, L, vxsph, mu_max, wsum):
+    _batched_rows(n_real, 2, MODE_PLAIN, False, x, v, mass, rho, c, h, R, spacing, coef,
+                  offsets, indices, alpha, beta, xsph_eps, flags, mass, drho, dv, de, L, vxsph,
+                  mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
+def _plain_3d(
+        n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices, alpha, beta,
+        xsph_eps, flags, drho, dv, de, L, vxsph, mu_max, wsum):
+    _batched_rows(n_real, 3, MODE_PLAIN, False, x, v, mass, rho, c, h, R, spacing, coef,
+                  offsets, indices, alpha, beta, xsph_eps, flags, mass, drho, dv, de, L, vxsph,
+                  mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
+def _plain_gas_1d(
+        n_real, x, v, mass, rho, c, h, coef, offsets, indices, alpha, beta, xsph_eps,
+        drho, dv, de, L, vxsph, mu_max, wsum):
+    _batched_rows(n_real, 1, MODE_PLAIN, True, x, v, mass, rho, c, h, coef, mass, coef,
+                  offsets, indices, alpha, beta, xsph_eps, 0, mass, drho, dv, de, L, vxsph,
+                  mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
+def _plain_gas_2d(
+        n_real, x, v, mass, rho, c, h, coef, offsets, indices, alpha, beta, xsph_eps,
+        drho, dv, de, L, vxsph, mu_max, wsum):
+    _batched_rows(n_real, 2, MODE_PLAIN, True, x, v, mass, rho, c, h, coef, mass, coef,
+                  offsets, indices, alpha, beta, xsph_eps, 0, mass, drho, dv, de, L, vxsph,
+                  mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
+def _plain_gas_3d(
+        n_real, x, v, mass, rho, c, h, coef, offsets, indices, alpha, beta, xsph_eps,
+        drho, dv, de, L, vxsph, mu_max, wsum):
+    _batched_rows(n_real, 3, MODE_PLAIN, True, x, v, mass, rho, c, h, coef, mass, coef,
+                  offsets, indices, alpha, beta, xsph_eps, 0, mass, drho, dv, de, L, vxsph,
+                  mu_max, wsum)
+
+
+_PLAIN = {1: _plain_1d, 2: _plain_2d, 3: _plain_3d}
+_PLAIN_GAS = {1: _plain_gas_1d, 2: _plain_gas_2d, 3: _plain_gas_3d}
+
+
 def rates_plain(n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
                 alpha, beta, xsph_eps, flags, drho, dv, de, L, vxsph, mu_max, wsum):
     """rates.compute_rates, planar, in batches (see the module docstring).
     coef (Nt, 8): rates._rate_coefficients; flags: FLAG_ASTRESS | FLAG_DEVIATOR (set
-    it unless S is zero for every particle and ghost)."""
-    _batched_rows(n_real, MODE_PLAIN, x, v, mass, rho, c, h, R, spacing, coef, offsets,
-                  indices, alpha, beta, xsph_eps, flags, mass, drho, dv, de, L, vxsph,
-                  mu_max, wsum)
+    it unless S is zero for every particle and ghost).  One compiled loop per
+    dimension (a run compiles only its own)."""
+    _PLAIN[x.shape[1]](n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
+                       alpha, beta, xsph_eps, flags, drho, dv, de, L, vxsph, mu_max, wsum)
+
+
+def rates_plain_gas(n_real, x, v, mass, rho, c, h, coef, offsets, indices,
+                    alpha, beta, xsph_eps, drho, dv, de, L, vxsph, mu_max, wsum):
+    """rates_plain for a gas (S = 0 everywhere, no artificial stress): the scalar pair
+    stress (``_batched_row``'s GAS)."""
+    _PLAIN_GAS[x.shape[1]](n_real, x, v, mass, rho, c, h, coef, offsets, indices, alpha, beta,
+                           xsph_eps, drho, dv, de, L, vxsph, mu_max, wsum)
 
 
 @nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
 def rates_axisymmetric(n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
                        alpha, beta, xsph_eps, flags, rzr, drho, dv, de, L, vxsph,
                        mu_max, wsum):
-    """rates.compute_rates in r-z, in batches; rzr (Nt,) the signed effective radii."""
-    _batched_rows(n_real, MODE_AXISYMMETRIC, x, v, mass, rho, c, h, R, spacing, coef,
+    """rates.compute_rates in r-z (2D only), in batches; rzr (Nt,) the signed effective radii."""
+    _batched_rows(n_real, 2, MODE_AXISYMMETRIC, False, x, v, mass, rho, c, h, R, spacing, coef,
                   offsets, indices, alpha, beta, xsph_eps, flags, rzr, drho, dv, de, L,
+                  vxsph, mu_max, wsum)
+
+
+@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
+def rates_axisymmetric_gas(n_real, x, v, mass, rho, c, h, coef, offsets, indices,
+                           alpha, beta, xsph_eps, rzr, drho, dv, de, L, vxsph, mu_max, wsum):
+    """rates_axisymmetric for a gas (see rates_plain_gas)."""
+    _batched_rows(n_real, 2, MODE_AXISYMMETRIC, True, x, v, mass, rho, c, h, coef, mass, coef,
+                  offsets, indices, alpha, beta, xsph_eps, 0, rzr, drho, dv, de, L,
                   vxsph, mu_max, wsum)
