@@ -35,7 +35,16 @@ from .io.stats import StatsWriter
 from .io.summary import write_summary
 from .io.vtk import PVD_NAME, SNAPSHOT_DIR, PvdCollection, write_grid, write_vtu
 from .neighbors import row_length_histogram, row_length_summary
-from .runstatus import COMPLETED, FAILED, INTERRUPTED, NumericalFailure, is_finite_state, threads
+from .runstatus import (
+    COMPLETED,
+    FAILED,
+    INTERRUPTED,
+    STATE_NOT_FINITE,
+    STATE_OUT_OF_BOUNDS,
+    NumericalFailure,
+    state_problem,
+    threads,
+)
 from .state import State
 
 STATS_COLUMNS = [
@@ -428,9 +437,10 @@ class RunDriver:
             if problem:
                 raise NumericalFailure(problem)
             return
-        if not is_finite_state(new):
+        problem = state_problem(new, sim._center, sim._bound)
+        if problem == STATE_NOT_FINITE:
             raise NumericalFailure("NaN or Inf in the particle state")
-        if new.n and np.max(np.abs(new.x - sim._center[None, :])) > sim._bound:
+        if problem == STATE_OUT_OF_BOUNDS:
             raise NumericalFailure("particles left every bound of the domain")
 
     def _open_outputs(self, state: State, resume) -> None:

@@ -23,7 +23,7 @@ import numpy as np
 from ..driver import RunDriver
 from ..io.summary import write_summary
 from ..neighbors import row_length_histogram, row_length_summary
-from ..runstatus import NumericalFailure, is_finite_state
+from ..runstatus import STATE_NOT_FINITE, STATE_OUT_OF_BOUNDS, NumericalFailure, state_problem
 from ..state import State
 from .comm import allreduce_max_int, allreduce_sum, allreduce_sum_int
 from .io import collective, write_checkpoint_gathered, write_snapshot_pieces
@@ -88,9 +88,9 @@ class ParallelRunDriver(RunDriver):
 
     def _check_state(self, new: State) -> None:
         sim = self.sim
-        bad_value = not is_finite_state(new)
-        out = bool(new.n) and bool(np.max(np.abs(new.x - sim._center[None, :])) > sim._bound)
-        flags = allreduce_max_int(self.comm, [int(bad_value), int(out)])
+        problem = state_problem(new, sim._center, sim._bound)
+        flags = allreduce_max_int(self.comm, [int(problem == STATE_NOT_FINITE),
+                                              int(problem == STATE_OUT_OF_BOUNDS)])
         if flags[0]:
             raise NumericalFailure("NaN or Inf in the particle state")
         if flags[1]:
