@@ -22,6 +22,13 @@ they still do not depend on the thread count (each row's order of operations is
 fixed by its neighbor row and the compiled code alone; ``prange`` only decides
 which thread runs the row).
 
+A gas (no deviatoric stress on any particle or ghost, no artificial stress) takes
+``rates_plain_gas`` / ``rates_axisymmetric_gas``: the same rows with the scalar pair
+stress -(p_i / rho_i^2 + p_j / rho_j^2 + Pi_ij), copying 8 fields a pair instead of up to 28.
+Each dimension (and r-z, always 2D) is its own compiled loop, so a run compiles only its
+own (17-25 s each from a fresh cache on the project's machine, against 110-146 s for the
+three together).
+
 Where it applies (``applies``): the cubic spline, the plain kernel gradient without
 the velocity-gradient correction, the artificial stress with n = 4 (or none), in
 1D, 2D, 3D and r-z.  Everything else keeps the scalar loop of rates.py.  On the
