@@ -7,8 +7,12 @@ Builds the step_throughput.py lattice block (``--case solid`` or ``hydro``) thro
 
 Prints one JSON line:
 
-- ``interpreter_rss_bytes``: VmRSS after importing impactsph, numpy and numba (before any
-  particle exists);
+- ``import_rss_bytes``: VmRSS after importing impactsph, numpy and numba;
+- ``interpreter_rss_bytes``: VmRSS after that and a warm-up of the same case at 2,000
+  particles (3 steps: every kernel the measured run calls is compiled or loaded from
+  numba's cache first), before any particle of the measured run exists.  Without the
+  warm-up (``--no-warmup``) a cold cache's compilation, 300-400 MB of LLVM memory,
+  would count as per-particle memory;
 - ``between_steps_rss_bytes``: VmRSS before each timed step (a creeping value is memory
   the allocator keeps);
 - ``step_peak_rss_bytes``: VmHWM during each step;
@@ -50,6 +54,8 @@ def main(argv=None) -> int:
     ap.add_argument("--dim", type=int, choices=(1, 2, 3), default=3)
     ap.add_argument("--steps", type=int, default=12)
     ap.add_argument("--label", default="")
+    ap.add_argument("--no-warmup", action="store_true",
+                    help="read the interpreter's share right after the imports")
     args = ap.parse_args(argv)
 
     import numba  # noqa: F401  (the interpreter's share includes the compiler)
@@ -58,8 +64,12 @@ def main(argv=None) -> int:
 
     from impactsph import Simulation
 
+    make = solid_deck if args.case == "solid" else hydro_deck
+    imported = _status()["VmRSS"]
+    if not args.no_warmup:
+        Simulation.from_deck(make(2000, args.dim)).run(max_steps=3, write_outputs=False)
     interp = _status()["VmRSS"]
-    deck = (solid_deck if args.case == "solid" else hydro_deck)(args.n, args.dim)
+    deck = make(args.n, args.dim)
     sim = Simulation.from_deck(deck)
     n = sim.state.n
     solver = sim.solver
@@ -80,6 +90,8 @@ def main(argv=None) -> int:
         "benchmark": "memory", "label": args.label, "case": args.case, "dim": args.dim,
         "particles": n, "steps": len(peaks),
         "malloc_mmap_threshold_env": os.environ.get("MALLOC_MMAP_THRESHOLD_"),
+        "import_rss_bytes": imported,
+        "warmup": not args.no_warmup,
         "interpreter_rss_bytes": interp,
         "between_steps_rss_bytes": between,
         "step_peak_rss_bytes": peaks,

@@ -42,6 +42,7 @@ import numpy as np
 
 from ..kernels import _dshape, _shape, kernel_norm, kernel_support, kernel_w
 from . import rates_batched
+from .pair_terms import outer_sub as _outer_sub
 
 #: compile-time modes of the pair loop and its run-time flags
 MODE_PLAIN = 0
@@ -57,26 +58,6 @@ FLAG_CORRECT_GRAD = 2
 #: CPU with FMA.  The 3D solid pair loop 1.1-1.2x faster on the project's machine
 #: (benchmarks/pair_fastmath.py; docs/performance.md, "Fused multiply-add in the pair loop").
 PAIR_FASTMATH = {"contract"}  # a set: numba takes no frozenset
-
-
-@nb.njit(cache=True, inline="always")
-def _outer_sub(DIM, s, a0, a1, a2, g0, g1, g2, m00, m01, m02, m10, m11, m12, m20, m21, m22):
-    """M - s a (x) g for the first DIM components (the pair term of L and B)."""
-    sa0 = s * a0
-    m00 -= sa0 * g0
-    if DIM >= 2:
-        sa1 = s * a1
-        m01 -= sa0 * g1
-        m10 -= sa1 * g0
-        m11 -= sa1 * g1
-    if DIM == 3:
-        sa2 = s * a2
-        m02 -= sa0 * g2
-        m12 -= sa1 * g2
-        m20 -= sa2 * g0
-        m21 -= sa2 * g1
-        m22 -= sa2 * g2
-    return m00, m01, m02, m10, m11, m12, m20, m21, m22
 
 
 @nb.njit(cache=True, inline="always")

@@ -45,6 +45,7 @@ import numba as nb
 import numpy as np
 
 from ..kernels import CUBIC_SPLINE, kernel_norm
+from .pair_terms import outer_sub
 
 #: pairs per batch: 16 in 3D (two AVX-512 registers of doubles; ~76 pairs a row),
 #: 8 in 1D and 2D (~20 pairs a row: less padding in the last batch)
@@ -119,6 +120,47 @@ def _copy_voigt(DIM, buf, row, k, src, j):
         buf[row + 2, k] = src[j, 2]
         buf[row + 4, k] = src[j, 4]
         buf[row + 5, k] = src[j, 5]
+
+
+@nb.njit(cache=True, inline="always")
+def _pair_kernel(DIM, buf, k, norm):
+    """Column k's pair: (v_ij (3), r^2, v_ij . x_ij, h_ij, 1 / h_ij,
+    1 / h_ij^DIM, the spline's shape W(q), grad_i W_ij (3), v_ij . grad_i W_ij); the
+    unused components are 0."""
+    d0 = buf[_D, k]
+    w0 = buf[_W, k]
+    r2 = d0 * d0
+    vdotx = w0 * d0
+    d1 = 0.0
+    w1 = 0.0
+    d2 = 0.0
+    w2 = 0.0
+    if DIM >= 2:
+        d1 = buf[_D + 1, k]
+        w1 = buf[_W + 1, k]
+        r2 += d1 * d1
+        vdotx += w1 * d1
+    if DIM == 3:
+        d2 = buf[_D + 2, k]
+        w2 = buf[_W + 2, k]
+        r2 += d2 * d2
+        vdotx += w2 * d2
+    hij = buf[_H, k]
+    r = math.sqrt(r2)
+    hinv = 1.0 / hij
+    q = r * hinv
+    hinv_d = hinv
+    if DIM >= 2:
+        hinv_d *= hinv
+    if DIM == 3:
+        hinv_d *= hinv
+    wq = _w_cubic(q)
+    fac = norm * hinv_d * hinv * _dw_cubic(q) / r
+    g0 = fac * d0
+    g1 = fac * d1
+    g2 = fac * d2
+    vdotgrad = w0 * g0 + w1 * g1 + w2 * g2
+    return w0, w1, w2, r2, vdotx, hij, hinv, hinv_d, wq, g0, g1, g2, vdotgrad
 
 
 @nb.njit(cache=True, inline="always")
@@ -274,39 +316,8 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
         # phase 2: LANES pairs at once (branch-free: vectorised)
         if GAS:  # the scalar pair stress of a gas (this function's docstring)
             for k in range(NL):
-                d0 = buf[_D, k]
-                w0 = buf[_W, k]
-                r2 = d0 * d0
-                vdotx = w0 * d0
-                d1 = 0.0
-                w1 = 0.0
-                d2 = 0.0
-                w2 = 0.0
-                if DIM >= 2:
-                    d1 = buf[_D + 1, k]
-                    w1 = buf[_W + 1, k]
-                    r2 += d1 * d1
-                    vdotx += w1 * d1
-                if DIM == 3:
-                    d2 = buf[_D + 2, k]
-                    w2 = buf[_W + 2, k]
-                    r2 += d2 * d2
-                    vdotx += w2 * d2
-                hij = buf[_H, k]
-                r = math.sqrt(r2)
-                hinv = 1.0 / hij
-                q = r * hinv
-                hinv_d = hinv
-                if DIM >= 2:
-                    hinv_d *= hinv
-                if DIM == 3:
-                    hinv_d *= hinv
-                wq = _w_cubic(q)
-                fac = norm * hinv_d * hinv * _dw_cubic(q) / r
-                g0 = fac * d0
-                g1 = fac * d1
-                g2 = fac * d2
-                vdotgrad = w0 * g0 + w1 * g1 + w2 * g2
+                (w0, w1, w2, r2, vdotx, hij, hinv, hinv_d, wq,
+                 g0, g1, g2, vdotgrad) = _pair_kernel(DIM, buf, k, norm)
                 mj = buf[_M, k]
                 rhoj = buf[_RHO, k]
                 u0 = s0
@@ -320,21 +331,9 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
                     acc_rho += mj * (rzj * inv_ri) * vdotgrad
                 else:
                     acc_rho += mj * vdotgrad
-                volj = buf[_VOL, k]
-                sa0 = volj * w0
-                l00 -= sa0 * g0
-                if DIM >= 2:
-                    sa1 = volj * w1
-                    l01 -= sa0 * g1
-                    l10 -= sa1 * g0
-                    l11 -= sa1 * g1
-                if DIM == 3:
-                    sa2 = volj * w2
-                    l02 -= sa0 * g2
-                    l12 -= sa1 * g2
-                    l20 -= sa2 * g0
-                    l21 -= sa2 * g1
-                    l22 -= sa2 * g2
+                l00, l01, l02, l10, l11, l12, l20, l21, l22 = outer_sub(
+                    DIM, buf[_VOL, k], w0, w1, w2, g0, g1, g2,
+                    l00, l01, l02, l10, l11, l12, l20, l21, l22)
                 mu = hij * vdotx / (r2 + 0.01 * hij * hij)
                 rho_ij = 0.5 * (rhoi + rhoj)
                 c_ij = 0.5 * (ci + buf[_C, k])
@@ -357,39 +356,8 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
                 ax2 -= cx * w2 * wij
         else:
             for k in range(NL):
-                d0 = buf[_D, k]
-                w0 = buf[_W, k]
-                r2 = d0 * d0
-                vdotx = w0 * d0
-                d1 = 0.0
-                w1 = 0.0
-                d2 = 0.0
-                w2 = 0.0
-                if DIM >= 2:
-                    d1 = buf[_D + 1, k]
-                    w1 = buf[_W + 1, k]
-                    r2 += d1 * d1
-                    vdotx += w1 * d1
-                if DIM == 3:
-                    d2 = buf[_D + 2, k]
-                    w2 = buf[_W + 2, k]
-                    r2 += d2 * d2
-                    vdotx += w2 * d2
-                hij = buf[_H, k]
-                r = math.sqrt(r2)
-                hinv = 1.0 / hij
-                q = r * hinv
-                hinv_d = hinv
-                if DIM >= 2:
-                    hinv_d *= hinv
-                if DIM == 3:
-                    hinv_d *= hinv
-                wq = _w_cubic(q)
-                fac = norm * hinv_d * hinv * _dw_cubic(q) / r
-                g0 = fac * d0
-                g1 = fac * d1
-                g2 = fac * d2
-                vdotgrad = w0 * g0 + w1 * g1 + w2 * g2
+                (w0, w1, w2, r2, vdotx, hij, hinv, hinv_d, wq,
+                 g0, g1, g2, vdotgrad) = _pair_kernel(DIM, buf, k, norm)
                 mj = buf[_M, k]
                 rhoj = buf[_RHO, k]
                 wi = 1.0
@@ -403,21 +371,9 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
                     acc_rho += mj * (rzj * inv_ri) * vdotgrad
                 else:
                     acc_rho += mj * vdotgrad
-                volj = buf[_VOL, k]
-                sa0 = volj * w0
-                l00 -= sa0 * g0
-                if DIM >= 2:
-                    sa1 = volj * w1
-                    l01 -= sa0 * g1
-                    l10 -= sa1 * g0
-                    l11 -= sa1 * g1
-                if DIM == 3:
-                    sa2 = volj * w2
-                    l02 -= sa0 * g2
-                    l12 -= sa1 * g2
-                    l20 -= sa2 * g0
-                    l21 -= sa2 * g1
-                    l22 -= sa2 * g2
+                l00, l01, l02, l10, l11, l12, l20, l21, l22 = outer_sub(
+                    DIM, buf[_VOL, k], w0, w1, w2, g0, g1, g2,
+                    l00, l01, l02, l10, l11, l12, l20, l21, l22)
                 # Monaghan's viscosity for an approaching pair (rates._monaghan_pi)
                 mu = hij * vdotx / (r2 + 0.01 * hij * hij)
                 rho_ij = 0.5 * (rhoi + rhoj)

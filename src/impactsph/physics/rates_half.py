@@ -39,13 +39,13 @@ import numba as nb
 import numpy as np
 
 from ..kernels import _dshape, _shape, kernel_norm, kernel_support
+from .pair_terms import outer_sub as _outer_sub
 from .rates import (
     _NO_WSUM,
     FLAG_CORRECT_GRAD,
     PAIR_FASTMATH,
     _grad_correction,
     _monaghan_pi,
-    _outer_sub,
     _voigt_dot,
 )
 
