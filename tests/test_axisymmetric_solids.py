@@ -18,6 +18,7 @@ from impactsph.analysis.geometry import full_model_com, impact_geometry
 
 ROOT = Path(__file__).resolve().parents[1]
 tb = load_script("taylor_bar_rz")
+tube = load_script("tube_rz")
 
 # The 3D quarter twin (examples/taylor_bar_3d.toml) at 40 layers (L0 / 40 = 0.635 mm,
 # 6 particles per radius), 100 us, measured on the project's 2-core machine by
@@ -123,6 +124,78 @@ def test_uniform_tension_is_nearly_force_free_with_artificial_stress():
     tension stays force-free to 3 % of |p| / (rho r) (it was -0.105, towards the axis,
     while R_i carried the ring weight r_j / r_i)."""
     assert abs(_uniform_tension_radial_acceleration(0.3)) < 0.03
+
+
+def _copper_cylinder_rates(v=None, S=None) -> tuple:
+    """Rates of the r-z Taylor bar at 40 layers (240 rings, p = 0 at its reference
+    density) for a given velocity field v (N, 2) and deviatoric stress S (N, 6)."""
+    deck = tb.rz_variant(_example("taylor_bar_rz.toml"), 40)
+    deck["bodies"][0]["velocity"] = [0.0, 0.0]
+    sim = Simulation.from_deck(deck)
+    st = sim.state
+    if v is not None:
+        st.arrays["v"][:] = v(st.x)
+    if S is not None:
+        st.arrays["S"][:] = S
+    sol = sim.solver
+    sol.build_neighbors(st, st.x, st.h, allow_sort=False)
+    f = {"x": st.x, "v": st.v, "rho": st.rho, "e": st.e, "S": st.S, "h": st.h,
+         "burn": st.burn_fraction}
+    return st, sol.evaluate(st, f)
+
+
+@pytest.mark.parametrize("s_rr, s_zz, s_tt", [(1.0, -2.0, 1.0), (1.0, -1.0, 0.0), (0.0, -1.0, 1.0)])
+def test_uniform_deviator_at_rest_gives_the_cylindrical_divergence(s_rr, s_zz, s_tt):
+    """A uniform deviator (p = 0) at rest: inside the bar the radial acceleration is the
+    cylindrical divergence (sigma_rr - sigma_tt) / (rho r) (Petschek & Libersky 1993) at
+    every column from the axis out, the axial one 0. Measured: within 1.1 % of
+    s / (rho r) (the 2D lattice's gradient sum, +1.05 %); without the hoop term the
+    state rr = tt would be pushed outwards by the full s / (rho r)."""
+    s = 1.0e8
+    st, r = _copper_cylinder_rates(S=np.tile([s_rr * s, s_zz * s, s_tt * s, 0, 0, 0], (240, 1)))
+    x, dx = st.x, 25.4e-3 / 40
+    inner = (x[:, 1] > 4 * dx) & (x[:, 1] < 25.4e-3 - 4 * dx) & (x[:, 0] < 3.81e-3 - 2 * dx)
+    assert inner.sum() == 128  # four columns from the axis
+    scale = s / (st.rho[inner] * x[inner, 0])
+    exact = (s_rr - s_tt) * s / (st.rho[inner] * x[inner, 0])
+    assert np.max(np.abs(r["dv"][inner, 0] - exact) / scale) < 0.02
+    assert np.max(np.abs(r["dv"][inner, 1]) / scale) < 1e-9
+
+
+def test_isochoric_compression_rates_in_rz():
+    """v = (a r / 2, -a z): eps_rr = eps_tt = a / 2, eps_zz = -a, no volume change.
+    Inside the bar the deviatoric stress rates are 2 G eps' within 2.5 % (the hoop rate
+    L_tt = v_r / r exactly; measured +1.4 % rr, +1.5 % zz, +1.0 % tt from the 2D lattice's
+    gradient sum) and drho / rho is within 1.5 % of a (measured 0.53 %)."""
+    a = 1.0e3
+    G = 47.7e9
+    st, r = _copper_cylinder_rates(v=lambda x: np.column_stack([0.5 * a * x[:, 0], -a * x[:, 1]]))
+    x, dx = st.x, 25.4e-3 / 40
+    inner = (x[:, 1] > 4 * dx) & (x[:, 1] < 25.4e-3 - 4 * dx) & (x[:, 0] < 3.81e-3 - 2 * dx)
+    dS = r["dS"][inner]
+    for k, eps in ((0, 0.5 * a), (1, -a), (2, 0.5 * a)):
+        assert np.allclose(dS[:, k], 2 * G * eps, rtol=0.025), (k, dS[:, k].min(), dS[:, k].max())
+    assert np.max(np.abs(dS[:, 3])) < 1e-6 * G * a
+    assert np.max(np.abs(r["drho"][inner] / st.rho[inner])) < 0.015 * a
+
+
+def test_tube_flung_outwards_follows_the_1d_reference():
+    """scripts/tube_rz.py: a thick copper tube (R / 2 to R = 3.81 mm, von Mises 300 MPa)
+    given v_r = 200 m/s r / R expands in plane strain against its hoop tension. The r-z
+    slab at 20 particles per radius (60 rings), without artificial viscosity, grows to
+    within 6 % of the 1D Lagrangian solution's growth of the outer radius at 4-20 us
+    (measured 0.954-0.990; 0.94-0.96 at 10, 0.99-1.02 at 40 per radius; 1D converged to
+    0.3 % at 100 zones). With the default viscosity (alpha 1, beta 2) the same runs
+    reach only 0.52 of it at 20 us (docs/axisymmetric.md, "The tube")."""
+    end = 20e-6
+    ref = tube.reference_1d(end, zones=100, frames=5)
+    n = 20
+    deck = tube.decks(n, end, alpha=0.0, beta=0.0)["rz"]
+    run = tube.sph_run(deck, "rz", tube.R_OUT / n, 5)
+    growth = [(f["outer_radius"] - tube.R_OUT) / (g["outer_radius"] - tube.R_OUT)
+              for f, g in zip(run["frames"], ref)]
+    assert all(abs(x - 1.0) < 0.06 for x in growth), growth
+    assert 0.78e-3 < ref[-1]["outer_radius"] - tube.R_OUT < 0.84e-3  # 0.809 mm converged
 
 
 def test_artificial_stress_conserves_energy_and_axial_momentum_in_rz():
