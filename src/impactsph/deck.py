@@ -53,6 +53,7 @@ NEIGHBOR_SEARCHES = ("auto", "amr", "amr_loose", "uniform", "brute")
 BACKENDS = ("cpu", "cuda")
 PAIR_LOOPS = ("gather", "symmetric", "scalar")
 GEOMETRIES = ("cartesian", "axisymmetric")
+VISCOSITY_SWITCHES = ("none", "balsara", "cullen_dehnen")
 SHAPE_TYPES = ("box", "sphere", "cylinder")
 EOS_TYPES = ("ideal_gas", "mie_gruneisen", "jwl", "tillotson")
 STRENGTH_TYPES = ("none", "elastic", "von_mises", "johnson_cook")
@@ -646,6 +647,10 @@ class Time(_Model):
 class Viscosity(_Model):
     alpha: NonNegative = 1.0
     beta: NonNegative = 2.0
+    # extension: Pi_ij times (f_i + f_j) / 2, f Balsara's (1995) or Cullen & Dehnen's
+    # (2010) limiter (physics/viscosity_switch.py)
+    switch: Annotated[Literal["none", "balsara", "cullen_dehnen"],
+                      _choice("viscosity switch", VISCOSITY_SWITCHES)] = "none"
 
 
 class ArtificialStress(_Model):
@@ -706,6 +711,9 @@ class Sph(_Model):
         if self.number_density_floor and self.density == "summation":
             raise _fail("applies to continuity density only (density = \"summation\" here)",
                         "number_density_floor")
+        if self.viscosity.switch != "none" and self.backend == "cuda":
+            raise _fail("the viscosity switch runs on the CPU backend only (backend = \"cuda\" here)",
+                        "viscosity", "switch")
         if not self.variable_h:
             for key in ("h_min_factor", "h_max_factor"):
                 if getattr(self, key) is not None:

@@ -39,6 +39,7 @@ from .physics.rates import (
     summation_density,
 )
 from .physics.rates_half import compute_rates_half
+from .physics.viscosity_switch import add_switched_viscosity, switch_factor
 from .state import State
 from .strength import apply_plasticity, stress_rates
 from .strength.elastic import longitudinal_speed
@@ -100,6 +101,9 @@ class SolverOptions:
     #: code where physics/rates_batched.py applies), "symmetric" (each pair once,
     #: physics/rates_half.py) or "scalar" (the gather loop one pair at a time)
     pair_loop: str = "gather"
+    #: sph.viscosity.switch: "none", or Monaghan's viscosity times the factor of
+    #: "balsara" or "cullen_dehnen" (physics/viscosity_switch.py)
+    viscosity_switch: str = "none"
 
     @property
     def kappa(self) -> float:
@@ -135,6 +139,7 @@ class SolverOptions:
                                   None if sph.number_density_floor is None else float(sph.number_density_floor)),
             axisymmetric=deck.geometry == "axisymmetric",
             pair_loop=sph.pair_loop,
+            viscosity_switch=sph.viscosity.switch,
         )
 
 
@@ -378,18 +383,31 @@ class Solver:
         if opt.axisymmetric:  # signed, softened radii of particles and images (r-weights)
             radius = np.empty(ext["x"].shape[0])
             effective_radius(ext["x"], ext["h"], radius)
+        # with a viscosity switch the rates run without viscosity and a second pass adds it
+        # times the switch (physics/viscosity_switch.py); mu_max is the pair loop's either way
+        switched = opt.viscosity_switch != "none"
+        alpha, beta = (0.0, 0.0) if switched else (opt.alpha, opt.beta)
         if self.colouring is not None:  # each pair once (physics/rates_half.py)
             compute_rates_half(n, ext["x"], ext["v"], ext["mass"], ext["rho"], ext["p"], ext["c"],
                                ext["h"], S_ext, R_ext, ext["spacing"], nl.offsets, nl.indices,
-                               opt.kernel, opt.alpha, opt.beta, opt.as_n, opt.xsph, use_as,
+                               opt.kernel, alpha, beta, opt.as_n, opt.xsph, use_as,
                                opt.corrected_gradient, self.colouring, drho, dv, de, L, vx, mu, wsum)
         else:
             compute_rates(n, ext["x"], ext["v"], ext["mass"], ext["rho"], ext["p"], ext["c"], ext["h"],
                           S_ext, R_ext, ext["spacing"], nl.offsets, nl.indices, opt.kernel,
-                          opt.alpha, opt.beta, opt.as_n, opt.xsph, use_as,
+                          alpha, beta, opt.as_n, opt.xsph, use_as,
                           opt.corrected_gradient and not opt.corrected_kernel, binv_ext,
                           opt.corrected_kernel, drho, dv, de, L, vx, mu, wsum, radius=radius,
                           batched=opt.pair_loop != "scalar")
+        if switched:
+            fsw = np.empty(n)
+            switch_factor(opt.viscosity_switch, n, ext["x"], ext["v"], ext["mass"], ext["rho"],
+                          ext["c"], ext["h"], nl.offsets, nl.indices, opt.kernel, opt.axisymmetric,
+                          self._extend, fsw)
+            fsw_ext = self._extend({"fsw": fsw})["fsw"]
+            add_switched_viscosity(n, ext["x"], ext["v"], ext["mass"], ext["rho"], ext["c"], ext["h"],
+                                   fsw_ext, nl.offsets, nl.indices, opt.kernel, opt.alpha, opt.beta,
+                                   dv, de, radius=radius)
         if opt.axisymmetric:  # the cylindrical divergence's hoop terms
             add_hoop_terms(n, x, fields["v"], rho, p, S if self.has_strength else zeros6, h,
                            drho, dv, de, L)
