@@ -7,7 +7,6 @@ docs/verification/taylor_bar_rz.json, docs/verification/sphere_plate_rz.json."""
 import tomllib
 from pathlib import Path
 
-import numba
 import numpy as np
 import pytest
 from runhelp import load_script
@@ -31,12 +30,7 @@ TWIN_3D_40 = {0.0: {"length": 17.8583e-3, "foot_diameter": 12.4477e-3},
 RZ_40 = {"length": 18.5533e-3, "foot_diameter": 11.2724e-3}
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    before = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_numba_thread")
 
 
 def _example(name: str) -> dict:

@@ -11,7 +11,6 @@ import copy
 import math
 from pathlib import Path
 
-import numba
 import numpy as np
 import pytest
 from conftest import load_example
@@ -24,14 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sv = load_script("solid_verification")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """These decks hold 10^2-10^4 particles: on a busy 2-core machine the parallel
-    launches cost more than they save (results do not depend on the thread count)."""
-    before = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_numba_thread")
 
 
 # ------------------------------------------------------------------ plate impact

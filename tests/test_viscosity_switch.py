@@ -16,12 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 tube = load_script("tube_rz")
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    before = numba.get_num_threads()
-    numba.set_num_threads(1)
-    yield
-    numba.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_numba_thread")
 
 
 def _deck(name: str, spacing: float | None = None, switch: str = "none",

@@ -45,11 +45,43 @@ import numpy as np
 
 from ..kernels import _dshape, _shape, kernel_norm, kernel_support
 from .axisymmetric import SOFTENING
+from .pair_terms import outer_sub
 
 #: Balsara's guard against a vanishing denominator, in units of c / h
 GUARD = 1.0e-4
 
 _NO_RADIUS = np.zeros(0)
+
+
+@nb.njit(cache=True, inline="always")
+def _pair(DIM, x, v, h, i, j, kap, norm, kernel):
+    """Pair geometry of i and j: (x_ij (3), v_ij (3), v_ij . x_ij, h_ij, dW/dr / r), the
+    last 0 outside the support of h_ij = (h_i + h_j) / 2 or for coincident particles."""
+    d0 = x[i, 0] - x[j, 0]
+    w0 = v[i, 0] - v[j, 0]
+    d1 = 0.0
+    w1 = 0.0
+    d2 = 0.0
+    w2 = 0.0
+    if DIM >= 2:
+        d1 = x[i, 1] - x[j, 1]
+        w1 = v[i, 1] - v[j, 1]
+    if DIM == 3:
+        d2 = x[i, 2] - x[j, 2]
+        w2 = v[i, 2] - v[j, 2]
+    r2 = d0 * d0 + d1 * d1 + d2 * d2
+    vdotx = w0 * d0 + w1 * d1 + w2 * d2
+    hij = 0.5 * (h[i] + h[j])
+    if r2 <= 0.0 or r2 >= kap * kap * hij * hij:
+        return d0, d1, d2, w0, w1, w2, vdotx, r2, hij, 0.0
+    r = math.sqrt(r2)
+    hinv = 1.0 / hij
+    hinv_d = hinv
+    if DIM >= 2:
+        hinv_d *= hinv
+    if DIM == 3:
+        hinv_d *= hinv
+    return d0, d1, d2, w0, w1, w2, vdotx, r2, hij, norm * hinv_d * hinv * _dshape(kernel, r * hinv) / r
 
 
 @nb.njit(cache=True, inline="always")
@@ -70,45 +102,13 @@ def _gradient_row(i, DIM, RZ, x, v, mass, rho, h, offsets, indices, kernel):
     hi = h[i]
     for kk in range(offsets[i], offsets[i + 1]):
         j = indices[kk]
-        d0 = x[i, 0] - x[j, 0]
-        w0 = v[i, 0] - v[j, 0]
-        r2 = d0 * d0
-        d1 = 0.0
-        w1 = 0.0
-        d2 = 0.0
-        w2 = 0.0
-        if DIM >= 2:
-            d1 = x[i, 1] - x[j, 1]
-            w1 = v[i, 1] - v[j, 1]
-            r2 += d1 * d1
-        if DIM == 3:
-            d2 = x[i, 2] - x[j, 2]
-            w2 = v[i, 2] - v[j, 2]
-            r2 += d2 * d2
-        hij = 0.5 * (hi + h[j])
-        if r2 <= 0.0 or r2 >= kap * kap * hij * hij:
+        d0, d1, d2, w0, w1, w2, vdotx, r2, hij, fac = _pair(DIM, x, v, h, i, j, kap, norm, kernel)
+        if fac == 0.0:
             continue
-        r = math.sqrt(r2)
-        hinv = 1.0 / hij
-        hinv_d = hinv
-        if DIM >= 2:
-            hinv_d *= hinv
-        if DIM == 3:
-            hinv_d *= hinv
-        fac = norm * hinv_d * hinv * _dshape(kernel, r * hinv) / r
-        vol = mass[j] / rho[j] * fac
-        # L_ab -= V_j (v_i - v_j)_a (x_i - x_j)_b dW/dr / r
-        l00 -= vol * w0 * d0
-        if DIM >= 2:
-            l01 -= vol * w0 * d1
-            l10 -= vol * w1 * d0
-            l11 -= vol * w1 * d1
-        if DIM == 3:
-            l02 -= vol * w0 * d2
-            l12 -= vol * w1 * d2
-            l20 -= vol * w2 * d0
-            l21 -= vol * w2 * d1
-            l22 -= vol * w2 * d2
+        # L -= V_j v_ij (x) grad W, grad W = (x_i - x_j) dW/dr / r
+        l00, l01, l02, l10, l11, l12, l20, l21, l22 = outer_sub(
+            DIM, mass[j] / rho[j], w0, w1, w2, fac * d0, fac * d1, fac * d2,
+            l00, l01, l02, l10, l11, l12, l20, l21, l22)
     if RZ:
         l22 = v[i, 0] / max(x[i, 0], SOFTENING * hi)
     div = l00 + l11 + l22
@@ -131,11 +131,11 @@ def _gradient_row(i, DIM, RZ, x, v, mass, rho, h, offsets, indices, kernel):
 
 
 @nb.njit(cache=True, inline="always")
-def _first_rows(n_real, DIM, RZ, KIND, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out):
-    """Balsara's f into out (KIND 0), or div v and S : S for Cullen & Dehnen (KIND 1)."""
+def _first_rows(n_real, DIM, RZ, kind, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out):
+    """Balsara's f into out (kind 0), or div v and S : S for Cullen & Dehnen (kind 1)."""
     for i in nb.prange(n_real):
         d, curl, s2 = _gradient_row(i, DIM, RZ, x, v, mass, rho, h, offsets, indices, kernel)
-        if KIND == 0:
+        if kind == 0:
             a = abs(d)
             out[i] = a / (a + curl + GUARD * c[i] / h[i])
         else:
@@ -145,34 +145,22 @@ def _first_rows(n_real, DIM, RZ, KIND, x, v, mass, rho, c, h, offsets, indices, 
 
 @nb.njit(cache=True, parallel=True)
 def _first_1d(n_real, kind, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out):
-    if kind == 0:
-        _first_rows(n_real, 1, False, 0, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
-    else:
-        _first_rows(n_real, 1, False, 1, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
+    _first_rows(n_real, 1, False, kind, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
 
 
 @nb.njit(cache=True, parallel=True)
 def _first_2d(n_real, kind, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out):
-    if kind == 0:
-        _first_rows(n_real, 2, False, 0, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
-    else:
-        _first_rows(n_real, 2, False, 1, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
+    _first_rows(n_real, 2, False, kind, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
 
 
 @nb.njit(cache=True, parallel=True)
 def _first_3d(n_real, kind, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out):
-    if kind == 0:
-        _first_rows(n_real, 3, False, 0, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
-    else:
-        _first_rows(n_real, 3, False, 1, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
+    _first_rows(n_real, 3, False, kind, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
 
 
 @nb.njit(cache=True, parallel=True)
 def _first_rz(n_real, kind, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out):
-    if kind == 0:
-        _first_rows(n_real, 2, True, 0, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
-    else:
-        _first_rows(n_real, 2, True, 1, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
+    _first_rows(n_real, 2, True, kind, x, v, mass, rho, c, h, offsets, indices, kernel, div, ss, out)
 
 
 @nb.njit(cache=True, inline="always")
@@ -262,7 +250,6 @@ def _viscosity_rows(n_real, DIM, RZ, x, v, mass, rho, c, h, fsw, rzr, offsets, i
     kap = kernel_support(kernel)
     norm = kernel_norm(kernel, DIM)
     for i in nb.prange(n_real):
-        hi = h[i]
         inv_ri = 1.0 / rzr[i] if RZ else 0.0
         a0 = 0.0
         a1 = 0.0
@@ -270,37 +257,9 @@ def _viscosity_rows(n_real, DIM, RZ, x, v, mass, rho, c, h, fsw, rzr, offsets, i
         acc_e = 0.0
         for kk in range(offsets[i], offsets[i + 1]):
             j = indices[kk]
-            d0 = x[i, 0] - x[j, 0]
-            w0 = v[i, 0] - v[j, 0]
-            r2 = d0 * d0
-            vdotx = w0 * d0
-            d1 = 0.0
-            w1 = 0.0
-            d2 = 0.0
-            w2 = 0.0
-            if DIM >= 2:
-                d1 = x[i, 1] - x[j, 1]
-                w1 = v[i, 1] - v[j, 1]
-                r2 += d1 * d1
-                vdotx += w1 * d1
-            if DIM == 3:
-                d2 = x[i, 2] - x[j, 2]
-                w2 = v[i, 2] - v[j, 2]
-                r2 += d2 * d2
-                vdotx += w2 * d2
-            if vdotx >= 0.0:
+            d0, d1, d2, w0, w1, w2, vdotx, r2, hij, fac = _pair(DIM, x, v, h, i, j, kap, norm, kernel)
+            if vdotx >= 0.0 or fac == 0.0:
                 continue  # Monaghan's Pi acts on approaching pairs only
-            hij = 0.5 * (hi + h[j])
-            if r2 <= 0.0 or r2 >= kap * kap * hij * hij:
-                continue
-            r = math.sqrt(r2)
-            hinv = 1.0 / hij
-            hinv_d = hinv
-            if DIM >= 2:
-                hinv_d *= hinv
-            if DIM == 3:
-                hinv_d *= hinv
-            fac = norm * hinv_d * hinv * _dshape(kernel, r * hinv) / r
             mu = hij * vdotx / (r2 + 0.01 * hij * hij)
             pi = (-alpha * 0.5 * (c[i] + c[j]) * mu + beta * mu * mu) / (0.5 * (rho[i] + rho[j]))
             pi *= 0.5 * (fsw[i] + fsw[j])
