@@ -71,6 +71,20 @@ def with_epsilon(deck: dict, epsilon: float | None) -> dict:
     return deck
 
 
+def with_viscosity(deck: dict, viscosity: str | None, switch: str | None) -> dict:
+    """The deck with sph.viscosity's alpha, beta ("ALPHA,BETA") and switch changed
+    (None: as it is)."""
+    if viscosity is None and switch is None:
+        return deck
+    deck = copy.deepcopy(deck)
+    visc = deck["sph"].setdefault("viscosity", {"alpha": 1.0, "beta": 2.0})
+    if viscosity is not None:
+        visc["alpha"], visc["beta"] = (float(v) for v in viscosity.split(","))
+    if switch is not None:
+        visc["switch"] = switch
+    return deck
+
+
 def taylor_run(deck: dict, frames: int = 10) -> dict:
     """Run a Taylor deck (3D quarter or r-z) to its end time in ``frames`` segments."""
     from impactsph import Simulation
@@ -84,6 +98,7 @@ def taylor_run(deck: dict, frames: int = 10) -> dict:
     return {
         "geometry": deck.get("geometry", "cartesian"), "dimension": int(deck["dimension"]),
         "artificial_stress_epsilon": float(deck["sph"].get("artificial_stress", {}).get("epsilon", 0.3)),
+        "viscosity": dict(deck["sph"].get("viscosity", {})),
         "layers": round(L0 / spacing), "spacing": spacing, "particles_per_radius": 0.5 * D0 / spacing,
         "particles": int(s.n), "steps": int(s.step), "end_time": float(s.time),
         "wall_seconds": wall,
@@ -135,6 +150,10 @@ def main(argv=None) -> int:
                          "the r-z deck has 0 (docs/axisymmetric.md, Solids)")
     ap.add_argument("--epsilon-rz", type=float, default=None,
                     help="artificial stress epsilon of the r-z runs (default: the deck's)")
+    ap.add_argument("--viscosity", default=None,
+                    help="ALPHA,BETA of Monaghan's viscosity in every run (default: the decks' 1,2)")
+    ap.add_argument("--switch", default=None,
+                    help="sph.viscosity.switch of every run: none, balsara, cullen_dehnen")
     ap.add_argument("--end", type=float, default=None, help="end time [s] (default: the decks')")
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--reuse", default=None,
@@ -170,6 +189,7 @@ def main(argv=None) -> int:
     for geometry, layers, eps in jobs:
         deck = with_epsilon(rz_variant(rz_deck, layers, args.end) if geometry == "axisymmetric"
                             else sv.taylor_variant(q_deck, layers, args.end), eps)
+        deck = with_viscosity(deck, args.viscosity, args.switch)
         e = float(deck["sph"]["artificial_stress"]["epsilon"])
         if (geometry, layers, e) in old:
             r = old[(geometry, layers, e)]

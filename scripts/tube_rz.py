@@ -18,7 +18,8 @@ eps_rr = du / dr, eps_tt = (u_a + u_b) / (r_a + r_b), the zone's work per unit l
 pi sigma_rr (r_a + r_b)(u_b - u_a) + pi sigma_tt (r_b - r_a)(u_a + u_b), the node forces its
 derivatives (so energy is conserved to round-off in the semi-discrete system), a
 von Neumann-Richtmyer and linear viscosity in compression, radial return. 800 zones
-through the wall: converged to well below the SPH differences (checked at 400).
+through the wall by default; the recorded runs use 400, whose growth of the outer
+radius at 20 us is within 0.3 % of 200 zones' and of 800 zones' (0.809 mm).
 
 The r-z runs: the wall's rectangle R / 2 <= r <= R, 0 <= z <= 6 dx between two mirror
 walls (z = 0 and z = 6 dx), so every column is the same infinite tube. ``--planar`` adds

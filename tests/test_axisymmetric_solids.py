@@ -178,8 +178,8 @@ def test_tube_flung_outwards_follows_the_1d_reference():
     given v_r = 200 m/s r / R expands in plane strain against its hoop tension. The r-z
     slab at 20 particles per radius (60 rings), without artificial viscosity, grows to
     within 6 % of the 1D Lagrangian solution's growth of the outer radius at 4-20 us
-    (measured 0.954-0.990; 0.94-0.96 at 10, 0.99-1.02 at 40 per radius; 1D converged to
-    0.3 % at 100 zones). With the default viscosity (alpha 1, beta 2) the same runs
+    (measured 0.954-0.990; 0.94-0.96 at 10, 0.99-1.02 at 40 per radius; the 1D solution at 100
+    zones grows 1 % less than at 800, 0.809 mm). With the default viscosity (alpha 1, beta 2) the same runs
     reach only 0.52 of it at 20 us (docs/axisymmetric.md, "The tube")."""
     end = 20e-6
     ref = tube.reference_1d(end, zones=100, frames=5)
@@ -189,7 +189,7 @@ def test_tube_flung_outwards_follows_the_1d_reference():
     growth = [(f["outer_radius"] - tube.R_OUT) / (g["outer_radius"] - tube.R_OUT)
               for f, g in zip(run["frames"], ref)]
     assert all(abs(x - 1.0) < 0.06 for x in growth), growth
-    assert 0.78e-3 < ref[-1]["outer_radius"] - tube.R_OUT < 0.84e-3  # 0.809 mm converged
+    assert 0.78e-3 < ref[-1]["outer_radius"] - tube.R_OUT < 0.82e-3  # 0.801 mm (800 zones: 0.809)
 
 
 def test_artificial_stress_conserves_energy_and_axial_momentum_in_rz():
