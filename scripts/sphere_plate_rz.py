@@ -111,10 +111,12 @@ def with_pressure_min(data: dict, pressure_min: float) -> None:
 
 
 def deck_copy(deck: Path, dest: Path, refine: float = 1.0, end: float | None = None,
-              dt_min: float | None = None, pressure_min: float | None = None) -> Path:
+              dt_min: float | None = None, pressure_min: float | None = None,
+              switch: str | None = None) -> Path:
     """Copy of ``deck`` with every spacing divided by ``refine``, ending at ``end`` (its one
     snapshot there), with the time-step floor ``dt_min`` (a collapsing run stops there
-    instead of creeping on at 1e-13 s steps) and the tension cut-off ``pressure_min``."""
+    instead of creeping on at 1e-13 s steps), the tension cut-off ``pressure_min`` and the
+    viscosity switch ``switch`` (sph.viscosity.switch)."""
     import tomllib
 
     import tomli_w
@@ -124,6 +126,9 @@ def deck_copy(deck: Path, dest: Path, refine: float = 1.0, end: float | None = N
     if pressure_min is not None:
         with_pressure_min(data, pressure_min)
         notes.append(f"eos.pressure_min = {pressure_min:g} Pa")
+    if switch is not None:
+        data.setdefault("sph", {}).setdefault("viscosity", {})["switch"] = switch
+        notes.append(f"sph.viscosity.switch = {switch}")
     if refine != 1.0:
         for body in data["bodies"]:
             body["spacing"] = float(body["spacing"]) / refine
@@ -172,6 +177,8 @@ def main(argv=None) -> int:
                          "3D and r-z alike (run directories and JSON keys get a _pmin suffix)")
     ap.add_argument("--rz-dt-min", type=float, default=1.0e-12,
                     help="time-step floor of the r-z runs [s] (the 3D coarse steps are ~3e-9 s)")
+    ap.add_argument("--switch", default=None,
+                    help="sph.viscosity.switch of every run (3D and r-z): balsara, cullen_dehnen")
     ap.add_argument("--results", default="docs/verification/sphere_plate_rz.json")
     ap.add_argument("--keep-stopped", action="store_true",
                     help="a run directory whose run stopped (time step floor) is kept, not resumed")
@@ -192,14 +199,14 @@ def main(argv=None) -> int:
         doc["earlier_commands"] = prev.get("earlier_commands", []) + [prev.get("command")]
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     pm = args.pressure_min
-    sfx = "" if pm is None else "_pmin"
+    sfx = ("" if pm is None else "_pmin") + ("" if args.switch is None else f"_{args.switch}")
     for v in variants:
-        if pm is None:
+        if pm is None and args.switch is None:
             d3, deck3 = Path(args.out_3d) / "sphere_coarse" / v, EXAMPLES / DECKS_3D[v]
         else:
             d3 = Path(args.out) / f"3d_{v}{sfx}"
             deck3 = deck_copy(EXAMPLES / DECKS_3D[v], Path(args.out) / f"3d_{v}{sfx}.toml",
-                              pressure_min=pm)
+                              pressure_min=pm, switch=args.switch)
         if not args.skip_3d or (d3 / "summary.json").exists():
             doc["runs"][f"3d_{v}{sfx}"] = run_and_analyse(deck3, d3)
         for f in [float(x) for x in args.refine.split(",") if x.strip()]:
@@ -207,7 +214,7 @@ def main(argv=None) -> int:
             name = f"rz_{v}{sfx}" + ("" if f == 1 else f"_refine{f:g}")
             base = Path(args.out) / name
             deck = deck_copy(deck, Path(args.out) / f"{name}.toml", refine=f, dt_min=args.rz_dt_min,
-                             pressure_min=pm)
+                             pressure_min=pm, switch=args.switch)
             rec = run_and_analyse(deck, base, keep_stopped=args.keep_stopped)
             rec["refine"] = f
             doc["runs"][name] = rec
@@ -223,7 +230,7 @@ def main(argv=None) -> int:
             for geo, decks in (("3d", DECKS_3D), ("rz", DECKS_RZ)):
                 deck = deck_copy(EXAMPLES / decks[v], Path(args.out) / "early" / f"{geo}_{v}{sfx}.toml",
                                  end=args.early, dt_min=args.rz_dt_min if geo == "rz" else None,
-                                 pressure_min=pm)
+                                 pressure_min=pm, switch=args.switch)
                 pair[geo] = run_and_analyse(deck, Path(args.out) / "early" / f"{geo}_{v}{sfx}")
                 doc["runs"][f"early_{geo}_{v}{sfx}"] = pair[geo]
             doc["rz_vs_3d"][f"early_{v}{sfx}"] = compare(pair["rz"], pair["3d"])

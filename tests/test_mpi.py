@@ -393,11 +393,14 @@ def test_solid_on_wall_two_ranks_equal_serial(tmp_path, corrected_kernel, search
 
 
 @pytest.mark.mpi
-def test_axisymmetric_cylinder_on_wall_two_ranks_equal_serial(tmp_path):
+@pytest.mark.parametrize("switch", ["none", "cullen_dehnen"])
+def test_axisymmetric_cylinder_on_wall_two_ranks_equal_serial(tmp_path, switch):
     """r-z: a Johnson-Cook Al cylinder (a box from the axis) on a rigid wall normal to
     z: the axis images, the r-weights (signed radii of halo and image particles) and
-    the hoop terms, 2 ranks == serial."""
+    the hoop terms, 2 ranks == serial; also with a viscosity switch (the halo's div v
+    exchanged for Cullen & Dehnen's R, its factors for the viscous pass)."""
     deck = {"title": "rz cylinder on a wall", "dimension": 2, "geometry": "axisymmetric",
+            "sph": {"viscosity": {"alpha": 1.0, "beta": 2.0, "switch": switch}},
             "time": {"end": 2.0e-6}, "output": {"every": 1.0e-6},
             "bodies": [{"name": "bar", "material": "Al2024-T351", "spacing": 2.5e-4,
                         "shape": {"type": "box", "min": [0.0, 0.0], "max": [0.004, 0.008]},
