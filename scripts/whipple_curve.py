@@ -56,6 +56,18 @@ def refined_deck(deck: Path, factor: float, dest: Path, bodies: list[str] | None
     return dest
 
 
+def switched_deck(deck: Path, switch: str, dest: Path) -> Path:
+    """The deck with ``sph.viscosity.switch = switch`` (physics/viscosity_switch.py)."""
+    import tomli_w
+
+    data = tomllib.loads(deck.read_text())
+    data.setdefault("sph", {}).setdefault("viscosity", {})["switch"] = switch
+    data["title"] = f"{data.get('title', deck.stem)} [viscosity switch {switch}]"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.write_text(tomli_w.dumps(data))
+    return dest
+
+
 def summarise(out: Path, deck: Path, wall: float | None, args) -> dict:
     rep = json.loads((out / "ballistic_limit.json").read_text())
     w = rep.get("whipple") or {}
@@ -109,6 +121,8 @@ def main(argv=None) -> int:
                          "ballistic-limit --scale-end-time)")
     ap.add_argument("--hole-rule", choices=["failed", "moved"], default="failed",
                     help="the perforation verdict's hole rule (impactsph perforation --hole-rule)")
+    ap.add_argument("--switch", default=None,
+                    help="sph.viscosity.switch of every run (balsara, cullen_dehnen)")
     ap.add_argument("--summarise-only", action="store_true")
     a = ap.parse_args(argv)
     out = Path(a.out).resolve()
@@ -117,6 +131,8 @@ def main(argv=None) -> int:
         bodies = a.refine_bodies.split(",") if a.refine_bodies else None
         tag = "" if bodies is None else "_" + "_".join(bodies)
         deck = refined_deck(deck, a.refine, out / f"deck_refine{a.refine:g}{tag}.toml", bodies)
+    if a.switch is not None:
+        deck = switched_deck(deck, a.switch, out / f"{deck.stem}_{a.switch}.toml")
     wall = None
     if not a.summarise_only:
         cmd = [sys.executable, "-m", "impactsph.cli", "ballistic-limit", str(deck),
