@@ -129,6 +129,8 @@ def main(argv=None) -> int:
     ap.add_argument("--pair-loop", choices=["gather", "symmetric", "scalar"], default=None,
                     help="sph.pair_loop: gather (the default: batched where it applies), "
                          "symmetric (each pair once) or scalar (the gather loop a pair at a time)")
+    ap.add_argument("--switch", choices=["none", "balsara", "cullen_dehnen"], default=None,
+                    help="sph.viscosity.switch (physics/viscosity_switch.py)")
     ap.add_argument("--label", default=None, help="free text copied into the JSON line")
     ap.add_argument("--profile", action="store_true",
                     help="also time the parts of Solver.step (adds a line 'profile' to the JSON)")
@@ -157,6 +159,8 @@ def main(argv=None) -> int:
         deck.setdefault("sph", {})["backend"] = args.backend
     if args.pair_loop:
         deck.setdefault("sph", {})["pair_loop"] = args.pair_loop
+    if args.switch:
+        deck.setdefault("sph", {}).setdefault("viscosity", {"alpha": 1.0, "beta": 2.0})["switch"] = args.switch
     if args.failure or args.material:
         table = {"base": args.material or "Al2024-T351"}
         if args.failure == "johnson_cook":
@@ -235,6 +239,7 @@ def main(argv=None) -> int:
         "corrected_kernel_gradient": sim.options.corrected_kernel,
         "pair_loop": ("symmetric" if sim.solver.colouring is not None
                       else deck.get("sph", {}).get("pair_loop", "gather")),
+        "viscosity_switch": sim.options.viscosity_switch,
         "failure": args.failure,
         "material": args.material,
         "damaged_fraction": float(np.mean(state.damage > 0.0)),
