@@ -396,3 +396,12 @@ def test_hole_rule_reaches_every_run_and_a_reused_run_is_judged_again(tmp_path, 
     assert bl.run_case(task)["perforated"] is True and judged == []  # same (default) rule: reused verdict
     res = bl.run_case({**task, "hole_rule": "moved"})
     assert res["reused"] and res["perforated"] is False and judged == ["moved"]
+
+
+def test_the_figure_tells_a_stopped_run_from_a_held_wall():
+    """A run that stopped early without a hole has no verdict: the figure draws it apart
+    from the held walls (a 7 km/s run of the r-z sweep with a viscosity switch that
+    stopped with NaN had been drawn as held)."""
+    assert bl.run_kind({"perforated": True, "status": "failed"}) == "perforated"
+    assert bl.run_kind({"perforated": False, "status": "completed"}) == "held"
+    assert bl.run_kind({"perforated": False, "status": "failed"}) == "stopped"

@@ -512,9 +512,18 @@ def whipple_report(deck: dict, projectile: str, rear_wall: str, velocities: list
 # ------------------------------------------------------------------- picture
 
 
+def run_kind(run: dict) -> str:
+    """How the figure draws a run of the sweep: "perforated", "held" (completed, not
+    perforated) or "stopped" (stopped early without a hole: no verdict)."""
+    if run["perforated"]:
+        return "perforated"
+    return "held" if run.get("status", "completed") == "completed" else "stopped"
+
+
 def figure(report: dict, path: str | os.PathLike, dpi: int = 150) -> Path:
-    """The critical-diameter curve, the runs (perforated / held) and the JSC Whipple
-    equation beside them when the deck is a Whipple shield (PNG)."""
+    """The critical-diameter curve, the runs (perforated / held / stopped early without a
+    verdict, which stops its speed: ``_Search.fail``) and the JSC Whipple equation
+    beside them when the deck is a Whipple shield (PNG)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -524,9 +533,11 @@ def figure(report: dict, path: str | os.PathLike, dpi: int = 150) -> Path:
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     runs = report["runs"]
-    for perf, kw in ((True, dict(marker="x", color="tab:red", label="run: perforated")),
-                     (False, dict(marker="o", mfc="none", color="tab:blue", label="run: held"))):
-        pts = [(r["velocity"] / 1e3, r["diameter"] * 1e3) for r in runs if r["perforated"] == perf]
+    for which, kw in (("perforated", dict(marker="x", color="tab:red", label="run: perforated")),
+                      ("held", dict(marker="o", mfc="none", color="tab:blue", label="run: held")),
+                      ("stopped", dict(marker="s", mfc="none", color="0.3",
+                                       label="run: stopped early, no verdict"))):
+        pts = [(r["velocity"] / 1e3, r["diameter"] * 1e3) for r in runs if run_kind(r) == which]
         if pts:
             a = np.asarray(pts)
             ax.plot(a[:, 0], a[:, 1], ls="none", ms=6, **kw)
