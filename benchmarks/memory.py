@@ -17,7 +17,12 @@ Prints one JSON line:
   the allocator keeps);
 - ``step_peak_rss_bytes``: VmHWM during each step;
 - ``peak_net_bytes_per_particle``: (largest step peak - interpreter) / N, the issue's
-  measure ("peak RSS minus the interpreter").
+  measure ("peak RSS minus the interpreter");
+- ``interstep_peak_net_bytes_per_particle``: the same for the high-water mark between
+  two steps (with ``--resort``: a re-sort and full list build after every step);
+- ``setup_peak_net_bytes_per_particle``: the same for the high-water mark before the
+  first step (the lattice's construction, the first neighbor build and evaluation;
+  the interpreter's warm-up peak is inside it, so read it as an upper bound).
 
 Example: ``python benchmarks/memory.py --n 1000000 --dim 3 --steps 12``.
 """
@@ -54,6 +59,9 @@ def main(argv=None) -> int:
     ap.add_argument("--dim", type=int, choices=(1, 2, 3), default=3)
     ap.add_argument("--steps", type=int, default=12)
     ap.add_argument("--label", default="")
+    ap.add_argument("--resort", action="store_true",
+                    help="re-sort and rebuild the list in full after every step (what a run "
+                         "does every sort_every builds), to measure that build's peak")
     ap.add_argument("--no-warmup", action="store_true",
                     help="read the interpreter's share right after the imports")
     args = ap.parse_args(argv)
@@ -76,11 +84,21 @@ def main(argv=None) -> int:
     between, peaks = [], []
     step = solver.step
 
+    setup, interstep = [], []
+
     def measured(state, dt):
-        between.append(_status()["VmRSS"])
+        st = _status()
+        if not setup:  # the high-water mark of the build and the first evaluation
+            setup.append(st["VmHWM"])
+        else:  # since the last step's end: the driver's work, a re-sort's full build
+            interstep.append(st["VmHWM"])
+        between.append(st["VmRSS"])
         _reset_peak()
         new = step(state, dt)
         peaks.append(_status()["VmHWM"])
+        _reset_peak()
+        if args.resort:  # the driver re-sorts and rebuilds in full after this step
+            solver.builds_since_sort = max(solver.opt.sort_every, 1)
         return new
 
     solver.step = measured
@@ -99,6 +117,12 @@ def main(argv=None) -> int:
         "peak_bytes_per_particle": peak / n,
         "peak_net_bytes_per_particle": (peak - interp) / n,
         "last_between_net_bytes_per_particle": (between[-1] - interp) / n,
+        "resort_every_step": args.resort,
+        "builds": int(solver.builds),
+        "interstep_peak_rss_bytes": interstep,
+        "interstep_peak_net_bytes_per_particle": (max(interstep) - interp) / n if interstep else None,
+        "setup_peak_rss_bytes": setup[0],
+        "setup_peak_net_bytes_per_particle": (setup[0] - interp) / n,
     }
     print(json.dumps(out))
     return 0

@@ -140,6 +140,20 @@ class GhostSet:
                         a[dst, k] = -a[src, k]
 
 
+def buffer_with_room(a: np.ndarray, rows: int) -> np.ndarray | None:
+    """The buffer that ``a`` (n, ...) leads, when a is the first n rows of a
+    C-contiguous (n + rows, ...) array of its dtype (as ``Solver._empty`` makes
+    them); else None.  Extending such an array fills the rows behind it in place
+    (the array itself is not touched) instead of copying it into a new one."""
+    base = a.base
+    if (rows <= 0 or not isinstance(base, np.ndarray) or base.dtype != a.dtype
+            or base.shape != (a.shape[0] + rows,) + a.shape[1:]
+            or not base.flags.c_contiguous or not a.flags.c_contiguous
+            or base.ctypes.data != a.ctypes.data):
+        return None
+    return base
+
+
 def reflect_escaped(x: np.ndarray, v: np.ndarray, planes: list[Plane]) -> int:
     """Put particles that crossed a plane back on the kept side (mirror their
     position and normal velocity).  Returns how many were reflected."""

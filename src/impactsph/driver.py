@@ -577,16 +577,24 @@ class RunDriver:
                 if resume is None:
                     self.write_snapshot(state)
                     self.stats.write(self.stats_row(state, 0.0, 0.0))
-            return self._loop(state, end, events, ck_events, max_steps, t_wall0)
+            # the loop takes the state from sim.state: a local here would keep the first
+            # state's arrays (every field a step replaces, ~0.3 KiB a particle in 3D with
+            # strength) alive for the whole run
+            sim.state = state
+            del state
+            return self._loop(end, events, ck_events, max_steps, t_wall0)
         finally:
             restore_signal_handlers(old_handlers)
             clear_pending_signal()
             if self.stats is not None:
                 self.stats.close()
 
-    def _loop(self, state: State, end, events, ck_events, max_steps, t_wall0) -> dict:
+    def _loop(self, end, events, ck_events, max_steps, t_wall0) -> dict:
+        """Step from ``sim.state`` to the end; only this frame holds the current state
+        (and, during a step, the one before it)."""
         numerical_errors = (NumericalFailure,) + NUMERICAL_ERRORS
         sim = self.sim
+        state = sim.state
         solver = sim.solver
         stats_every = max(int(getattr(sim.deck.output, "stats_every", 1) or 1), 1)
         progress = Progress(end, sim.quiet, max_steps, state.time, state.step)

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .boundaries import GhostSet, Plane, reflect_escaped
+from .boundaries import GhostSet, Plane, buffer_with_room, reflect_escaped
 from .eos import compute_pressure
 from .eos.jwl import update_burn_fraction
 from .failure import (
@@ -66,6 +66,10 @@ DEFAULT_NUMBER_DENSITY_FLOOR = 0.5
 #: density with h up to 1 m, and every particle becomes its neighbour (the r-z Whipple
 #: sweeps: docs/ballistic_limit.md, "A floor on the debris density")
 DEFAULT_DENSITY_MIN_FACTOR = 1.0e-3
+#: passed for an (Nt, 6) argument that the pair loops do not read (the artificial
+#: stress without it, B^-1 without the corrected kernel); never written (left
+#: writeable: a read-only array would be a second compiled signature of each loop)
+_UNREAD6 = np.zeros((1, 6))
 #: the adaptive Verlet skin (Solver.adapt_skin): default upper bound, growth factor,
 #: and the list lifetimes (steps) at or below which it grows, at or above which it shrinks
 DEFAULT_SKIN_MAX = 0.3
@@ -278,6 +282,9 @@ class Solver:
         se = self._extend({"support": support})["support"]
         same_set = (self.nlist is not None and not sorted_now and self.ghosts.n_ghost == n_ghost_before
                     and self.nlist.n_query == state.n)
+        # the old list is dropped first: a build holds its scan scratch and the new list,
+        # and the old one beside them would be a third list's worth at the peak
+        self.nlist = None
         if same_set:
             self.nlist = self.search.update(xe, se, n_query=state.n)
         else:
@@ -312,22 +319,23 @@ class Solver:
         return xe
 
     # -------------------------------------------------------------- evaluation
-    def equation_of_state(self, material, rho, e, burn, damage):
+    def equation_of_state(self, material, rho, e, burn, damage, room: bool = False):
         """Pressure and the sound speed used for time steps and viscosity:
         c = sqrt(c_bulk^2 + (1 - D) 4 G / (3 rho)) (longitudinal speed of the damaged
         solid, strength.elastic.longitudinal_speed) for solids, with D taken as 0 where
         the material has residual friction and p > 0 (failure.residual).  ``damage`` (N,): no
         tension where D >= 1, (1 - D) x the tension where 0 < D < 1 (with a failure
         model; zeros without one)."""
-        p, c = self.bulk_equation_of_state(material, rho, e, burn)
+        p, c = self.bulk_equation_of_state(material, rho, e, burn, room)
         self.damaged_state(material, rho, damage, p, c)
         return p, c
 
-    def bulk_equation_of_state(self, material, rho, e, burn):
-        """The EOS's pressure and bulk sound speed, (N,) each, before strength and damage."""
+    def bulk_equation_of_state(self, material, rho, e, burn, room: bool = False):
+        """The EOS's pressure and bulk sound speed, (N,) each, before strength and damage;
+        room: made with room for the ghost rows (``_empty``), for evaluate() to extend."""
         n = rho.shape[0]
-        p = np.empty(n)
-        c = np.empty(n)
+        p = self._empty(n) if room else np.empty(n)
+        c = self._empty(n) if room else np.empty(n)
         compute_pressure(material, rho, e, burn, self.table.eos_type, self.table.eos_params,
                          self.table.density, p, c)
         return p, c
@@ -362,17 +370,18 @@ class Solver:
         # the pair sums' masses: the rings' planar masses m / (2 pi r) in r-z
         mass = state.mass
         if opt.axisymmetric:
-            mass = np.empty(n)
+            mass = self._empty(n)
             planar_mass(x, h, state.mass, mass)
         if opt.summation:
             ext = self._extend({"x": x, "h": h, "mass": mass})  # reused for the rates below
-            rho = np.empty(n)
+            rho = self._empty(n)
             # in r-z the planar sum_j m'_j W_ij with the rings' planar masses: exact for a
             # uniform lattice up to the axis (the ring-density form eta / (2 pi r) with
             # -m_j for the images goes negative next to the axis of a blast)
             summation_density(n, ext["x"], ext["mass"], ext["h"], nl.offsets, nl.indices, opt.kernel, rho)
             fields["rho"] = rho
-        p, c = self.equation_of_state(state.material, rho, fields["e"], fields["burn"], state.damage)
+        p, c = self.equation_of_state(state.material, rho, fields["e"], fields["burn"], state.damage,
+                                      room=True)
         S = fields["S"]
         use_as = self.use_astress and (self.has_strength or self._global_any(bool(np.any(p < 0.0))))
         spacing = state.spacing
@@ -388,7 +397,7 @@ class Solver:
         if self.has_residual:
             # damaged particles: (1 - D (1 - g)) S in forces and work, g the residual
             # friction's share (failure.residual; the state keeps S)
-            Sd = np.empty_like(S)
+            Sd = self._empty(n, (6,))
             residual_deviator(S, state.damage, p, state.material, self.table.damaged_friction, Sd)
             S = Sd
         elif self.has_strength and self.failure.partial:
@@ -399,15 +408,17 @@ class Solver:
         if use_as:
             # with failure R carries the damage as a 7th column: artificial stress
             # acts only between intact particles (compute_rates)
-            R = np.empty((n, 7 if self.has_failure else 6))
+            R = self._empty(n, (7 if self.has_failure else 6,))
             artificial_stress(n, opt.dim, p, S, rho, opt.as_epsilon, R)
             if self.has_failure:
                 R[:, 6] = state.damage
             more["R"] = R
         ext.update(self._extend({k: a for k, a in more.items() if k not in ext}))
-        zeros6 = self._zeros6(ext["x"].shape[0])
+        # the zero deviator of a material without strength is read (an (Nt, 6) block kept
+        # between evaluations); where an argument is not read a (1, 6) stand-in is passed
+        zeros6 = self._zeros6(ext["x"].shape[0]) if not self.has_strength else _UNREAD6
         S_ext = ext["S"] if self.has_strength else zeros6
-        R_ext = ext["R"] if use_as else zeros6  # not read by compute_rates when use_as is False
+        R_ext = ext["R"] if use_as else _UNREAD6  # not read by compute_rates when use_as is False
         dim = opt.dim
         if opt.corrected_kernel:
             binv = np.empty((n, 6))
@@ -415,7 +426,7 @@ class Solver:
                                        nl.indices, opt.kernel, binv)
             binv_ext = self._extend({"Binv": binv})["Binv"]
         else:
-            binv_ext = zeros6  # not read
+            binv_ext = _UNREAD6  # not read
         drho = np.empty(n)
         dv = np.empty((n, dim))
         de = np.empty(n)
@@ -497,14 +508,30 @@ class Solver:
             self._zeros6_cache = z
         return z
 
+    def _extension_rows(self) -> int:
+        """Rows an evaluation's arrays gain past the real particles (the mirror ghosts)."""
+        return self.ghosts.n_ghost
+
+    def _empty(self, n: int, tail: tuple = ()) -> np.ndarray:
+        """np.empty((n,) + tail) with room behind it for the current extension rows:
+        the leading view of an (n + rows,) + tail buffer, which ``_extend`` then fills
+        in place instead of copying the array (a 3D solid step saves ~0.2 KiB a
+        particle of peak memory that way).  Without extension rows a plain array."""
+        rows = self._extension_rows()
+        if rows == 0:
+            return np.empty((n,) + tail)
+        return np.empty((n + rows,) + tail)[:n]
+
     def _extend(self, arrays: dict) -> dict:
         g = self.ghosts.n_ghost
         if g == 0:
             return {k: np.ascontiguousarray(a) for k, a in arrays.items()}
         out = {}
         for k, a in arrays.items():
-            e = np.empty((a.shape[0] + g,) + a.shape[1:], a.dtype)
-            e[: a.shape[0]] = a
+            e = buffer_with_room(a, g)
+            if e is None:
+                e = np.empty((a.shape[0] + g,) + a.shape[1:], a.dtype)
+                e[: a.shape[0]] = a
             out[k] = e
         self.ghosts.fill(out)
         return out
@@ -547,17 +574,23 @@ class Solver:
         old = state.arrays
         new = State(state.dim, dict(old), state.time + dt, state.step + 1)
         a = new.arrays
+        n = state.n
+        # the predicted fields that evaluate() extends by the ghost rows are made with
+        # room for them (_empty); the arithmetic is the plain expressions' (np.add ... out=)
         v_half = old["v"] + 0.5 * dt * old["dv"]
-        x1 = old["x"] + dt * (v_half + old["vxsph"])
+        x1 = np.add(old["x"], dt * (v_half + old["vxsph"]), out=self._empty(n, old["x"].shape[1:]))
         if self.planes:
             reflect_escaped(x1, v_half, self.planes)
-        v_pred = v_half + 0.5 * dt * old["dv"]
+        v_pred = np.add(v_half, 0.5 * dt * old["dv"], out=self._empty(n, v_half.shape[1:]))
         e_pred = old["e"] + dt * old["de"]
-        rho_pred = old["rho"] + dt * old["drho"] if not opt.summation else old["rho"]
+        rho_pred = (np.add(old["rho"], dt * old["drho"], out=self._empty(n)) if not opt.summation
+                    else old["rho"])
         ref_floor = self.density_floor(old) if self.has_density_floor else None
         if ref_floor is not None:
             apply_density_floor(rho_pred, ref_floor)
-        S_pred = old["S"] + dt * old["dS"] if self.has_strength else old["S"]  # dS = 0 without strength
+        # dS = 0 without strength
+        S_pred = (np.add(old["S"], dt * old["dS"], out=self._empty(n, (6,))) if self.has_strength
+                  else old["S"])
         h_pred = old["h"]
         if opt.variable_h:
             h_pred = np.empty_like(old["h"])

@@ -24,6 +24,7 @@ import time as _time
 
 import numpy as np
 
+from ..boundaries import buffer_with_room
 from ..engine import Solver
 from ..state import State
 from .comm import (
@@ -252,6 +253,7 @@ class ParallelSolver(Solver):
             self.ghosts.fill({"x": xe, "support": se})
         else:
             xe, se = np.ascontiguousarray(xE), np.ascontiguousarray(sE)
+        self.nlist = None  # dropped before the build (a third list at the peak otherwise)
         self.nlist = self.search.build(xe, se, n_query=n)
         state.arrays["x_build"] = x.copy()
         state.arrays["h_build"] = h.copy()
@@ -270,8 +272,10 @@ class ParallelSolver(Solver):
         out = {}
         for k, a, hv in zip(names, vals, halo_vals):
             n = a.shape[0]
-            e = np.empty((n + hn + g,) + a.shape[1:], a.dtype)
-            e[:n] = a
+            e = buffer_with_room(a, hn + g)  # made by _empty: filled behind in place
+            if e is None:
+                e = np.empty((n + hn + g,) + a.shape[1:], a.dtype)
+                e[:n] = a
             e[n: n + hn] = hv
             out[k] = e
         if g:
@@ -280,6 +284,10 @@ class ParallelSolver(Solver):
 
     def _extended_positions(self, x: np.ndarray) -> np.ndarray:
         return self._extend({"x": x})["x"]
+
+    def _extension_rows(self) -> int:
+        """The halo's rows, then the mirror ghosts'."""
+        return self.n_halo + self.ghosts.n_ghost
 
     # ------------------------------------------------------------- decisions
     def _rebuild_needed(self, state: State, x: np.ndarray, h: np.ndarray) -> bool:
