@@ -142,3 +142,77 @@ def test_step_peak_memory_of_a_3d_solid_block():
     got = json.loads(out.stdout.strip().splitlines()[-1])
     # measured 1,304 B a particle (1,615 before the in-place ghost rows and the loop's fix)
     assert got["peak_net_bytes_per_particle"] < 1450
+
+
+def test_the_lean_step_equals_the_copying_one(monkeypatch):
+    """Everything above leaves a run bit for bit as it was: the same run with the ghost
+    rows copied, a fresh XSPH array per evaluation and the predictor's plasticity on copies
+    of the plastic state (the code before) ends in the same state."""
+    import impactsph.engine as engine
+    from impactsph.strength import apply_plasticity
+
+    def run():
+        deck = _quarter_solid(2000)
+        deck["bodies"][0]["velocity"] = [-600.0, 40.0, 25.0]  # plastic at the wall
+        sim = Simulation.from_deck(deck)
+        sim.run(max_steps=25, write_outputs=False)
+        return sim.state.arrays
+
+    lean = run()
+
+    def copying_return(material, S, ep, epr, e, st, sp, cv):
+        apply_plasticity(material, S, ep.copy(), epr.copy(), np.zeros_like(e), e, st, sp, cv, 1e-9)
+
+    monkeypatch.setattr(engine, "buffer_with_room", lambda a, rows: None)
+    monkeypatch.setattr(engine, "return_to_yield", copying_return)
+    monkeypatch.setattr(engine.Solver, "_zero_xsph", lambda self, n, dim: np.empty((n, dim)))
+    copying = run()
+    assert set(lean) == set(copying)
+    for k in lean:
+        np.testing.assert_array_equal(lean[k], copying[k], err_msg=k)
+    assert np.any(lean["plastic_strain"] > 0.0)
+
+
+def test_a_list_build_gives_its_scratch_back_as_it_places_the_rows(monkeypatch):
+    """The AMR build's scan scratch in a mapping of its own, its pages given back behind
+    the placement's read cursor: the same list as the plain placement, bit for bit, and
+    the scratch released front to back to its end (a first build and an update)."""
+    import impactsph.neighbors.amr.search as amr_search
+    from impactsph.neighbors.amr import AMRGridSearch
+
+    rng = np.random.default_rng(7)
+    x = rng.random((40000, 3))
+    support = np.full(40000, 0.06) * rng.uniform(0.8, 1.2, 40000)
+    x2 = x + rng.normal(scale=0.002, size=x.shape)
+
+    def lists(min_bytes):
+        monkeypatch.setattr(amr_search, "_MIN_RELEASABLE", min_bytes)
+        s = AMRGridSearch(3)
+        return s.build(x, support), s.update(x2, support)
+
+    calls, scratches = [], []
+    make = amr_search._releasable_int32
+
+    def recording(size):
+        arr, release = make(size)
+        if release is None:
+            return arr, None
+        token = len(scratches)
+        scratches.append(size)
+
+        def rec(entries):
+            calls.append((token, entries))
+            release(entries)
+        return arr, rec
+
+    plain = lists(1 << 62)
+    monkeypatch.setattr(amr_search, "_releasable_int32", recording)
+    released = lists(1 << 20)
+    for a, b in zip(plain, released):
+        np.testing.assert_array_equal(a.offsets, b.offsets)
+        np.testing.assert_array_equal(a.indices, b.indices)
+    assert calls  # the mapped scratch was used (two builds of ~0.1 GB of candidate bound)
+    assert len(scratches) == 2  # the build's and the update's
+    for token, size in enumerate(scratches):
+        got = [e for t, e in calls if t == token]
+        assert got == sorted(got) and got[-1] == size and len(got) > 2

@@ -20,6 +20,7 @@ from impactsph.strength import (
     jaumann_rate,
     longitudinal_wave_speed,
     radial_return,
+    return_to_yield,
     shear_modulus,
     stress_rates,
     von_mises_equivalent,
@@ -338,6 +339,35 @@ def test_apply_plasticity_temperature_melt_and_hydro():
     assert np.all(S[3] == 0.0) and epdot[3] == 0.0
     # cold particle at room temperature: Y = A (ep = 0, rate 0)
     assert von_mises_equivalent(S[2]) == pytest.approx(265e6, rel=1e-12)
+
+
+def test_return_to_yield_is_apply_plasticitys_stress_alone():
+    """The predictor's return: the same S as apply_plasticity bit for bit (elastic, plastic,
+    molten and hydrodynamic particles), and the plastic strain, its rate and the
+    temperature left as they were."""
+    t = build_material_table(
+        {"jc": material(JC_AL, cv=863.0),
+         "vm": material({"type": "von_mises", "shear_modulus": G_AL, "yield_stress": Y_AL}),
+         "hydro": material("none")}
+    )
+    rng = np.random.default_rng(11)
+    n = 200
+    mat = rng.integers(0, 3, n).astype(np.int32)
+    S = np.array([random_deviator(rng, rng.uniform(1e7, 2e9)) for _ in range(n)])
+    ep = rng.uniform(0.0, 0.5, n)
+    epdot = rng.uniform(0.0, 1e5, n)
+    temp = rng.uniform(293.0, 500.0, n)
+    e = rng.uniform(0.0, 5e5, n)
+    S_ref, ep_ref, epdot_ref, temp_ref = S.copy(), ep.copy(), epdot.copy(), temp.copy()
+    apply_plasticity(mat, S_ref, ep_ref, epdot_ref, temp_ref, e, t.strength_type,
+                     t.strength_params, t.specific_heat, 1e-8)
+    kept = (ep.copy(), epdot.copy(), temp.copy())
+    return_to_yield(mat, S, ep, epdot, e, t.strength_type, t.strength_params, t.specific_heat)
+    np.testing.assert_array_equal(S, S_ref)
+    for a, b in zip((ep, epdot, temp), kept):
+        np.testing.assert_array_equal(a, b)
+    assert np.any(ep_ref != ep)  # some particles did yield
+    assert np.any(np.all(S == 0.0, axis=1)) and np.any(np.all(S != 0.0, axis=1))
 
 
 def test_compute_temperature_all_materials():

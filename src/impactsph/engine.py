@@ -44,7 +44,7 @@ from .physics.rates import compute_rates, kernel_gradient_correction
 from .physics.rates_half import compute_rates_half
 from .physics.viscosity_switch import add_switched_viscosity, switch_factor
 from .state import State
-from .strength import apply_plasticity, stress_rates
+from .strength import apply_plasticity, return_to_yield, stress_rates
 from .strength.elastic import longitudinal_speed
 
 
@@ -202,6 +202,9 @@ class Solver:
         self.shear_modulus = np.where(table.strength_type != STRENGTH_NONE,
                                       table.strength_params[:, ST_SHEAR_MODULUS], 0.0)
         self.has_strength = bool(np.any(table.strength_type != STRENGTH_NONE))
+        #: a JWL material: only then does a step update the burn fraction (else it stays
+        #: the state's array, shared from step to step)
+        self.has_explosive = bool(np.any(table.eos_type == EOS_JWL))
         self.failure = FailureModels(table)
         self.has_failure = self.failure.any
         #: damaged material keeps a frictional strength (failure.damaged_friction > 0)
@@ -431,7 +434,11 @@ class Solver:
         dv = np.empty((n, dim))
         de = np.empty(n)
         L = np.empty((n, 3, 3))
-        vx = np.empty((n, dim))
+        # without XSPH the gather loops write exact zeros (whatever the pair terms): one
+        # kept (n, dim) block then serves every step, the state's vxsph included (the
+        # symmetric loop's sums are not guarded, so it keeps a fresh array)
+        zero_xsph = opt.xsph == 0.0 and self.colouring is None
+        vx = self._zero_xsph(n, dim) if zero_xsph else np.empty((n, dim))
         mu = np.empty(n)
         # the number-density sum of the density floor comes out of the same pair pass
         wsum = np.empty(n) if self.has_number_density_floor else None
@@ -499,6 +506,15 @@ class Solver:
     def _global_any(self, flag: bool) -> bool:
         """A yes/no decision that must be the same for every particle (all ranks)."""
         return flag
+
+    def _zero_xsph(self, n: int, dim: int) -> np.ndarray:
+        """The (n, dim) XSPH velocity of a run without XSPH: zeros, kept between
+        evaluations (the gather loops rewrite it with zeros)."""
+        z = getattr(self, "_zero_xsph_cache", None)
+        if z is None or z.shape != (n, dim):
+            z = np.zeros((n, dim))
+            self._zero_xsph_cache = z
+        return z
 
     def _zeros6(self, n: int) -> np.ndarray:
         """An (n, 6) zero array kept between evaluations (only ever read)."""
@@ -596,15 +612,17 @@ class Solver:
             h_pred = np.empty_like(old["h"])
             smoothing_length_from_density(old["h_ref0"], old["rho_ref"], self._rho_for_h(old, x1, rho_pred),
                                           opt.dim, opt.h_min_factor, opt.h_max_factor, h_pred)
-        burn = old["burn_fraction"].copy()
-        update_burn_fraction(new.time, old["light_time"], h_pred, rho_pred, old["material"], tab.eos_type,
-                             tab.eos_params, tab.density, opt.burn_width, burn)
-        temperature = old["temperature"].copy()
+        burn = old["burn_fraction"]
+        if self.has_explosive:
+            burn = burn.copy()
+            update_burn_fraction(new.time, old["light_time"], h_pred, rho_pred, old["material"],
+                                 tab.eos_type, tab.eos_params, tab.density, opt.burn_width, burn)
+        temperature = old["temperature"]  # read only (the corrector's return updates it)
         if self.has_strength:
-            ep = old["plastic_strain"].copy()
-            epr = old["plastic_strain_rate"].copy()
-            apply_plasticity(old["material"], S_pred, ep, epr, temperature, e_pred, tab.strength_type,
-                             tab.strength_params, tab.specific_heat, dt)
+            # the predictor's radial return on S alone: its plastic strain, rate and
+            # temperature would be thrown away (no copies of them made)
+            return_to_yield(old["material"], S_pred, old["plastic_strain"], old["plastic_strain_rate"],
+                            e_pred, tab.strength_type, tab.strength_params, tab.specific_heat)
         a["x"] = x1
         fields = {"x": x1, "v": v_pred, "rho": rho_pred, "e": e_pred, "S": S_pred, "h": h_pred,
                   "burn": burn}

@@ -154,6 +154,30 @@ def plasticity_row(i, material, S, plastic_strain, plastic_strain_rate, temperat
 
 
 @nb.njit(cache=True, parallel=True)
+def return_to_yield(material, S, plastic_strain, plastic_strain_rate, e, strength_type,
+                    strength_params, specific_heat):
+    """The radial return of :func:`apply_plasticity` on S (N, 6) [Pa] alone, in place:
+    the predictor's (the yield stress from the stored plastic strain, its rate and the
+    temperature T_room + e / cv, which are read and not written; the corrector's
+    apply_plasticity updates them).  S is what apply_plasticity gives, bit for bit."""
+    for i in nb.prange(S.shape[0]):
+        m = material[i]
+        st = strength_type[m]
+        if st == STRENGTH_NONE:
+            for k in range(6):
+                S[i, k] = 0.0
+            continue
+        params = strength_params[m]
+        T = temperature_from_energy(e[i], 0.0, specific_heat[m], params[ST_ROOM_TEMPERATURE])
+        Y = yield_stress(st, params, plastic_strain[i], plastic_strain_rate[i], T)
+        J = von_mises_equivalent(S[i])
+        if J > Y:
+            f = Y / J
+            for k in range(6):
+                S[i, k] *= f
+
+
+@nb.njit(cache=True, parallel=True)
 def compute_temperature(
     material, e, eos_type, eos_params, strength_params, specific_heat, temperature_out
 ):

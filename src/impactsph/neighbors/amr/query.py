@@ -295,9 +295,19 @@ def _compact_rows(scratch, rstart, rcount, pj, n_query, pa, pb, base):
     return out
 
 
-@nb.njit(cache=True, parallel=True)
+@nb.njit(cache=True)
 def _place_rows(pj, n_query, rstart, rcount, scratch):
     """Rows from scratch (leaf order) into the CSR in particle order."""
+    offsets = _row_offsets(pj, n_query, rcount)
+    indices = np.empty(offsets[n_query], np.int32)
+    _place_block(pj, n_query, rstart, rcount, scratch, offsets, indices, 0, pj.shape[0])
+    return offsets, indices
+
+
+@nb.njit(cache=True)
+def _row_offsets(pj, n_query, rcount):
+    """The CSR offsets (n_query + 1,) in particle order of the rows counted per sorted
+    position."""
     n = pj.shape[0]
     counts = np.zeros(n_query, np.int64)
     for p in range(n):
@@ -307,12 +317,43 @@ def _place_rows(pj, n_query, rstart, rcount, scratch):
     offsets = np.zeros(n_query + 1, np.int64)
     for i in range(n_query):
         offsets[i + 1] = offsets[i] + counts[i]
-    indices = np.empty(offsets[n_query], np.int32)
-    for p in nb.prange(n):
+    return offsets
+
+
+@nb.njit(cache=True, parallel=True)
+def _place_block(pj, n_query, rstart, rcount, scratch, offsets, indices, pa, pb):
+    """The rows of sorted positions pa <= p < pb from scratch into indices."""
+    for p in nb.prange(pa, pb):
         i = pj[p]
         if i < n_query:
             o = _u(offsets[i])
             r = _u(rstart[p])
             for k in range(_u(rcount[p])):
                 indices[o + k] = scratch[r + k]
+
+
+#: sorted positions are placed in this many blocks when the scratch can give its pages
+#: back behind the read cursor (place_rows_releasing)
+PLACE_BLOCKS = 32
+
+
+def place_rows_releasing(pj, n_query, rstart, rcount, scratch, release):
+    """``_place_rows`` in blocks of sorted positions, in scan order; after each block
+    ``release(entries)`` may give back the scratch's first ``entries`` int32 entries
+    (every row that starts before them has been read).  The scan wrote each chunk's rows
+    in sorted-position order from the chunk's start, chunks in order, so the scratch is
+    read front to back: while the placed rows grow the scratch's resident pages shrink,
+    and the build's peak holds about one list instead of two.  Same result as
+    ``_place_rows``."""
+    n = pj.shape[0]
+    offsets = _row_offsets(pj, n_query, rcount)
+    indices = np.empty(int(offsets[n_query]), np.int32)
+    real = pj < n_query
+    # the first scratch entry still to be read by positions >= p (a suffix minimum)
+    start = np.where(real, rstart, np.iinfo(np.int64).max)
+    ahead = np.minimum.accumulate(start[::-1])[::-1]
+    edges = np.unique(np.linspace(0, n, PLACE_BLOCKS + 1).astype(np.int64))
+    for pa, pb in zip(edges[:-1], edges[1:]):
+        _place_block(pj, n_query, rstart, rcount, scratch, offsets, indices, int(pa), int(pb))
+        release(int(ahead[pb]) if pb < n else scratch.shape[0])
     return offsets, indices

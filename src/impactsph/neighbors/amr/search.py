@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import mmap
 import time
 
 import numba as nb
@@ -32,7 +33,14 @@ from .keys import (
     _SCRATCH_MAX,
     _keys_kcap,
 )
-from .query import _adjacency, _bucket_candidates, _compact_rows, _place_rows, _query_once
+from .query import (
+    _adjacency,
+    _bucket_candidates,
+    _compact_rows,
+    _place_rows,
+    _query_once,
+    place_rows_releasing,
+)
 
 
 def _root(x: np.ndarray, support: np.ndarray):
@@ -319,7 +327,9 @@ class AMRGridSearch:
         scan_threads.__enter__()
         for c0, c1 in zip(block[:-1], block[1:]):  # one pass unless the bound is huge
             cap_start = cap_cum[c0:c1] - cap_cum[c0]
-            scratch = np.empty(int(cap_cum[c1] - cap_cum[c0]), np.int32)
+            single = block.shape[0] == 2
+            size = int(cap_cum[c1] - cap_cum[c0])
+            scratch, release = _releasable_int32(size) if single else (np.empty(size, np.int32), None)
             _query_once(pch[c0:c1 + 1], cap_start, bstart, pj, xs0, xs1, xs2, ss, coff, cidx, blo,
                         bhi, brmax, n_query, scratch, rstart, rcount, cand, dim,
                         self.particle_box_test, maxb)
@@ -331,7 +341,10 @@ class AMRGridSearch:
                 del scratch
         rows = scratch if block.shape[0] == 2 else np.concatenate(pieces)
         t3 = time.perf_counter()
-        offsets, indices = _place_rows(pj, n_query, rstart, rcount, rows)
+        if block.shape[0] == 2 and release is not None:
+            offsets, indices = place_rows_releasing(pj, n_query, rstart, rcount, rows, release)
+        else:
+            offsets, indices = _place_rows(pj, n_query, rstart, rcount, rows)
         scan_threads.__exit__(None, None, None)
         del rows
         t4 = time.perf_counter()
@@ -343,6 +356,36 @@ class AMRGridSearch:
                       "level_min": int(level.min()), "level_max": int(level.max())})
         return NeighborList(offsets, indices, candidates=int(cand.sum()), cells=int(level.shape[0]),
                             levels=int(np.unique(level).shape[0]), extra=extra)
+
+
+#: 2 MiB: the scratch's pages are given back in whole huge pages
+_RELEASE_ALIGN = 2 << 20
+_MIN_RELEASABLE = 16 << 20  # smaller scratch: a plain array (no mapping of its own)
+
+
+def _releasable_int32(size: int):
+    """An int32 scratch of ``size`` entries in an anonymous mapping of its own (huge
+    pages advised, as numpy does for its large arrays), and ``release(entries)``: give
+    its first ``entries`` entries back to the system (madvise MADV_DONTNEED in whole
+    2 MiB pages; read back they would be zeros, and they are never read again).  Where
+    the platform has no madvise, or the scratch is small: a plain array, release None."""
+    nbytes = 4 * max(size, 1)
+    if nbytes < _MIN_RELEASABLE or not hasattr(mmap, "MADV_DONTNEED"):
+        return np.empty(size, np.int32), None
+    # private: an anonymous shared mapping would be shmem, which gets no huge pages
+    mm = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    if hasattr(mmap, "MADV_HUGEPAGE"):
+        mm.madvise(mmap.MADV_HUGEPAGE)
+    arr = np.frombuffer(mm, np.int32, count=size)
+    done = [0]
+
+    def release(entries: int) -> None:
+        end = min(4 * entries, nbytes) // _RELEASE_ALIGN * _RELEASE_ALIGN
+        if end > done[0]:
+            mm.madvise(mmap.MADV_DONTNEED, done[0], end - done[0])
+            done[0] = end
+
+    return arr, release
 
 
 class _threads:
