@@ -137,14 +137,10 @@ def plasticity_row(i, material, S, plastic_strain, plastic_strain_rate, temperat
         plastic_strain_rate[i] = 0.0
         return
     params = strength_params[m]
-    T = temperature_from_energy(e[i], 0.0, specific_heat[m], params[ST_ROOM_TEMPERATURE])
+    T, J, Y = _return_row(i, st, params, S, plastic_strain, plastic_strain_rate, e[i],
+                          specific_heat[m])
     temperature[i] = T
-    Y = yield_stress(st, params, plastic_strain[i], plastic_strain_rate[i], T)
-    J = von_mises_equivalent(S[i])
     if J > Y:
-        f = Y / J
-        for k in range(6):
-            S[i, k] *= f
         G = shear_modulus(st, params)
         dep = (J - Y) / (3.0 * G) if G > 0.0 else 0.0
         plastic_strain[i] += dep
@@ -167,14 +163,23 @@ def return_to_yield(material, S, plastic_strain, plastic_strain_rate, e, strengt
             for k in range(6):
                 S[i, k] = 0.0
             continue
-        params = strength_params[m]
-        T = temperature_from_energy(e[i], 0.0, specific_heat[m], params[ST_ROOM_TEMPERATURE])
-        Y = yield_stress(st, params, plastic_strain[i], plastic_strain_rate[i], T)
-        J = von_mises_equivalent(S[i])
-        if J > Y:
-            f = Y / J
-            for k in range(6):
-                S[i, k] *= f
+        _return_row(i, st, strength_params[m], S, plastic_strain, plastic_strain_rate, e[i],
+                    specific_heat[m])
+
+
+@nb.njit(cache=True, inline="always")
+def _return_row(i, st, params, S, plastic_strain, plastic_strain_rate, e_i, cv):
+    """S[i] onto the yield surface of the stored plastic state, in place: Y from the
+    plastic strain, its rate and T = T_room + e_i / cv.  Returns (T, J, Y), J the von
+    Mises equivalent before the return."""
+    T = temperature_from_energy(e_i, 0.0, cv, params[ST_ROOM_TEMPERATURE])
+    Y = yield_stress(st, params, plastic_strain[i], plastic_strain_rate[i], T)
+    J = von_mises_equivalent(S[i])
+    if J > Y:
+        f = Y / J
+        for k in range(6):
+            S[i, k] *= f
+    return T, J, Y
 
 
 @nb.njit(cache=True, parallel=True)
