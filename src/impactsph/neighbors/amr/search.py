@@ -370,7 +370,8 @@ def _releasable_int32(size: int):
     2 MiB pages; read back they would be zeros, and they are never read again).  Where
     the platform has no madvise, or the scratch is small: a plain array, release None."""
     nbytes = 4 * max(size, 1)
-    if nbytes < _MIN_RELEASABLE or not hasattr(mmap, "MADV_DONTNEED"):
+    if (nbytes < _MIN_RELEASABLE or not hasattr(mmap, "MADV_DONTNEED")
+            or not hasattr(mmap, "MAP_ANONYMOUS")):
         return np.empty(size, np.int32), None
     # private: an anonymous shared mapping would be shmem, which gets no huge pages
     mm = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
