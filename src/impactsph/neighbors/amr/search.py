@@ -376,7 +376,10 @@ def _releasable_int32(size: int):
     # private: an anonymous shared mapping would be shmem, which gets no huge pages
     mm = mmap.mmap(-1, nbytes, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
     if hasattr(mmap, "MADV_HUGEPAGE"):
-        mm.madvise(mmap.MADV_HUGEPAGE)
+        try:
+            mm.madvise(mmap.MADV_HUGEPAGE)
+        except OSError:  # a kernel without transparent huge pages: 4 KiB pages then
+            pass
     arr = np.frombuffer(mm, np.int32, count=size)
     done = [0]
 
