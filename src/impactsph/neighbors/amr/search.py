@@ -327,9 +327,10 @@ class AMRGridSearch:
         scan_threads.__enter__()
         for c0, c1 in zip(block[:-1], block[1:]):  # one pass unless the bound is huge
             cap_start = cap_cum[c0:c1] - cap_cum[c0]
-            single = block.shape[0] == 2
             size = int(cap_cum[c1] - cap_cum[c0])
-            scratch, release = _releasable_int32(size) if single else (np.empty(size, np.int32), None)
+            # one block: its scratch is the rows placed below, given back as they are read
+            scratch, release = (_releasable_int32(size) if block.shape[0] == 2
+                                else (np.empty(size, np.int32), None))
             _query_once(pch[c0:c1 + 1], cap_start, bstart, pj, xs0, xs1, xs2, ss, coff, cidx, blo,
                         bhi, brmax, n_query, scratch, rstart, rcount, cand, dim,
                         self.particle_box_test, maxb)
@@ -341,7 +342,7 @@ class AMRGridSearch:
                 del scratch
         rows = scratch if block.shape[0] == 2 else np.concatenate(pieces)
         t3 = time.perf_counter()
-        if block.shape[0] == 2 and release is not None:
+        if release is not None:
             offsets, indices = place_rows_releasing(pj, n_query, rstart, rcount, rows, release)
         else:
             offsets, indices = _place_rows(pj, n_query, rstart, rcount, rows)
