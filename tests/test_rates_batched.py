@@ -6,6 +6,11 @@ the thread count; and whole runs against sph.pair_loop = "scalar"."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numba
 import numpy as np
 import pytest
@@ -202,3 +207,38 @@ def test_a_solid_run_is_the_same_with_the_scalar_loop(geometry):
         assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max() + 1e-300, k
     # round-off apart, not equal: two different loops really ran
     assert any(not np.array_equal(a, final["scalar"][k]) for k, a in final["gather"].items())
+
+
+_RUN_SCRIPT = """
+import sys, tomllib, numpy as np
+from impactsph import Simulation
+deck = tomllib.load(open(sys.argv[1], "rb"))
+deck.pop("output", None)
+sim = Simulation.from_deck(deck)
+sim.run(max_steps=int(sys.argv[2]), write_outputs=False)
+np.savez(sys.argv[3], **{k: np.asarray(a) for k, a in sim.state.arrays.items()})
+"""
+
+
+@pytest.mark.slow
+def test_a_run_on_a_cold_cache_is_its_rerun_on_the_warm_cache_bit_for_bit(tmp_path):
+    """The batched loop compiled in the running process and the same loop loaded from
+    numba's cache give the same run bit for bit.  With fast-math ``reassoc`` they did
+    not (the module doc): the coarse 3D sphere-plate deck and the r-z Whipple deck, 40
+    steps each, run twice in fresh processes on one empty cache directory (the first
+    compiles, the second loads), then compared array by array.  About 3 minutes."""
+    examples = Path(__file__).resolve().parents[1] / "examples"
+    script = tmp_path / "run.py"
+    script.write_text(_RUN_SCRIPT)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), NUMBA_NUM_THREADS="1")
+    for deck in ("sphere_plate_coarse.toml", "whipple_rz.toml"):
+        outs = []
+        for tag in ("cold", "warm"):
+            out = tmp_path / f"{deck}.{tag}.npz"
+            subprocess.run([sys.executable, str(script), str(examples / deck), "40", str(out)],
+                           env=env, check=True)
+            outs.append(np.load(out))
+        cold, warm = outs
+        assert np.abs(cold["v"]).max() > 0.0
+        for k in cold.files:
+            assert np.array_equal(cold[k], warm[k], equal_nan=True), (deck, k)

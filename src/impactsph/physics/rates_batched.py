@@ -4,23 +4,31 @@ Same equations as ``rates._rates_row`` (its docstring; the oracle of
 ``tests/test_rates_batched.py``), same order of the neighbor row, but each row is
 evaluated in two phases per batch of ``LANES`` pairs:
 
-1. a scalar pass over the row copies the neighbors inside the kernel support into
-   a small (fields, LANES) buffer, one column per pair: x_ij, v_ij, h_ij, m_j,
-   rho_j, c_j, the spacing, sigma_j / rho_j^2, m_j / rho_j, R_j and, in r-z, the
-   signed radius (the Verlet skin's pairs outside the support are dropped here, so
-   no lane is spent on them); the last batch of a row is padded with pairs at
-   q = 4 (beyond the support: W = dW/dr = 0, no contribution);
+1. a scalar pass over the row keeps the neighbors inside the kernel support (their
+   separation, h_ij and index; the Verlet skin's pairs outside the support cost no
+   more than their distance, so no lane is spent on them), then copies the kept
+   pairs into a small (fields, LANES) buffer, one column per pair: x_ij, v_ij, h_ij,
+   m_j, rho_j, c_j, the spacing, sigma_j / rho_j^2, m_j / rho_j, R_j and, in r-z, the
+   signed radius; the last batch of a row is padded with pairs at q = 4 (beyond the
+   support: W = dW/dr = 0, no contribution);
 2. a loop over the LANES (3D) or LANES_PLANE columns, branch-free (the cubic spline's pieces, the
    viscosity's approaching test and the artificial stress's guards are selects),
    which LLVM compiles to AVX / AVX-512 vector code: the kernel gradient, the
    viscosity, the pair tensor, the work and the velocity gradient of eight pairs at
-   a time, the sums kept in vector lanes.
+   a time, each sum kept per lane (rows of the same buffer) across the row's batches.
 
-The sums are then reassociated across the lanes (fast-math ``reassoc`` on this
-loop): they differ from the scalar loop by round-off (a few 1e-16 relative), and
-they still do not depend on the thread count (each row's order of operations is
-fixed by its neighbor row and the compiled code alone; ``prange`` only decides
-which thread runs the row).
+At the row's end each sum's lanes are added in lane order.  That order is written out,
+not left to the compiler: the planar loops have fast-math ``contract`` (FMA) only, no
+``reassoc``, and the r-z loops no fast-math flag at all.  With ``reassoc`` (the code
+until 2026-12-25) the code compiled in the running process and the same code loaded
+from numba's cache did not give the same sums: the vectorised reductions came out in
+another order; in the r-z loop ``contract`` alone fused another set of multiply-adds.  A
+run on a cold cache and its rerun or restart then differed at round-off (1e-11 relative
+after 40 steps of the coarse sphere-plate deck; ``tests/test_rates_batched.py``'s
+subprocess test, on the 3D sphere-plate and r-z Whipple decks).  The sums differ from
+the scalar loop by round-off (a few 1e-16 relative) and do not depend on the thread
+count (each row's order of operations is fixed by its neighbor row; ``prange`` only
+decides which thread runs the row).
 
 A gas (no deviatoric stress on any particle or ghost, no artificial stress) takes
 ``rates_plain_gas`` / ``rates_axisymmetric_gas``: the same rows with the scalar pair
@@ -53,10 +61,13 @@ LANES = 16
 LANES_PLANE = 8
 #: rows per buffer allocation inside the parallel loop
 _BLOCK = 64
-#: fast-math flags of the batched loop: FMA contraction and reassociation of the
-#: lane sums (the vectorised reductions need it); no finite-math or reciprocal
+#: fast-math flags of the planar batched loops: FMA contraction alone (no reassociation:
+#: the lanes' sums are in an explicit order, module doc); no finite-math or reciprocal
 #: assumptions, so NaN / inf still propagate as in the scalar loop
-BATCH_FASTMATH = {"contract", "reassoc"}
+BATCH_FASTMATH = {"contract"}
+#: the r-z loops' flags: none (with ``contract`` the r-z loop compiled in the running
+#: process and the same loop loaded from numba's cache fused different multiply-adds)
+RZ_FASTMATH = False
 
 # buffer rows (fields of one pair)
 _D = 0  # x_ij (3)
@@ -122,6 +133,83 @@ def _copy_voigt(DIM, buf, row, k, src, j):
         buf[row + 5, k] = src[j, 5]
 
 
+#: rows of the per-lane accumulators behind the pair fields, in the same buffer (the sums of a
+#: row kept lane by lane; one array, so the vectoriser sees constant row offsets and no
+#: possible aliasing: with the sums in an array of their own the 2D loop stayed scalar)
+_A_RHO = _FIELDS
+_A_E = _FIELDS + 1
+_A_V = _FIELDS + 2  # dv (3)
+_A_X = _FIELDS + 5  # XSPH (3)
+_A_L = _FIELDS + 8  # L (9, row-major)
+_A_W = _FIELDS + 17  # the number-density sum
+_A_AXIS = _FIELDS + 18  # r-z: the axis images' radial force
+_ACC = 19
+
+
+@nb.njit(cache=True, inline="always")
+def _lanes_load(DIM, RZ, lane, k):
+    """Lane k's partial sums (the order of ``_batched_row``'s accumulators); those the
+    dimension does not use are 0 and never stored."""
+    l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
+    av1 = av2 = ax1 = ax2 = axis_r = 0.0
+    if DIM >= 2:
+        av1 = lane[_A_V + 1, k]
+        ax1 = lane[_A_X + 1, k]
+        l01 = lane[_A_L + 1, k]
+        l10 = lane[_A_L + 3, k]
+        l11 = lane[_A_L + 4, k]
+    if DIM == 3:
+        av2 = lane[_A_V + 2, k]
+        ax2 = lane[_A_X + 2, k]
+        l02 = lane[_A_L + 2, k]
+        l12 = lane[_A_L + 5, k]
+        l20 = lane[_A_L + 6, k]
+        l21 = lane[_A_L + 7, k]
+        l22 = lane[_A_L + 8, k]
+    if RZ:
+        axis_r = lane[_A_AXIS, k]
+    return (lane[_A_RHO, k], lane[_A_E, k], lane[_A_V, k], av1, av2, lane[_A_X, k], ax1, ax2,
+            lane[_A_L, k], l01, l02, l10, l11, l12, l20, l21, l22, lane[_A_W, k], axis_r)
+
+
+@nb.njit(cache=True, inline="always")
+def _lanes_store(DIM, RZ, lane, k, acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02,
+                 l10, l11, l12, l20, l21, l22, acc_w, axis_r):
+    """Lane k's partial sums back (the inverse of ``_lanes_load``)."""
+    lane[_A_RHO, k] = acc_rho
+    lane[_A_E, k] = acc_e
+    lane[_A_V, k] = av0
+    lane[_A_X, k] = ax0
+    lane[_A_L, k] = l00
+    lane[_A_W, k] = acc_w
+    if DIM >= 2:
+        lane[_A_V + 1, k] = av1
+        lane[_A_X + 1, k] = ax1
+        lane[_A_L + 1, k] = l01
+        lane[_A_L + 3, k] = l10
+        lane[_A_L + 4, k] = l11
+    if DIM == 3:
+        lane[_A_V + 2, k] = av2
+        lane[_A_X + 2, k] = ax2
+        lane[_A_L + 2, k] = l02
+        lane[_A_L + 5, k] = l12
+        lane[_A_L + 6, k] = l20
+        lane[_A_L + 7, k] = l21
+        lane[_A_L + 8, k] = l22
+    if RZ:
+        lane[_A_AXIS, k] = axis_r
+
+
+@nb.njit(cache=True, inline="always")
+def _lane_sum(lane, row, NL):
+    """The lanes of one accumulator summed in lane order (a fixed order: the sum does
+    not depend on how the compiler vectorised the lanes)."""
+    s = 0.0
+    for k in range(NL):
+        s += lane[row, k]
+    return s
+
+
 @nb.njit(cache=True, inline="always")
 def _pair_kernel(DIM, buf, k, norm):
     """Column k's pair: (v_ij (3), r^2, v_ij . x_ij, h_ij, 1 / h_ij,
@@ -165,10 +253,11 @@ def _pair_kernel(DIM, buf, k, norm):
 
 @nb.njit(cache=True, inline="always")
 def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                 alpha, beta, xsph_eps, flags, rzr, buf,
+                 alpha, beta, xsph_eps, flags, rzr, buf, jb, lane,
                  drho, dv, de, L, vxsph, mu_max, wsum):
     """All sums of real particle i (rates._rates_row's, cubic spline, plain gradient).
-    DIM, MODE, GAS compile-time constants; buf (_FIELDS, LANES) scratch.
+    DIM, MODE, GAS compile-time constants; buf (_FIELDS + _ACC, LANES) and jb (LANES,)
+    int64 scratch; lane: the buffer again, whose rows _A_* hold the lanes' partial sums.
 
     GAS: no deviatoric stress anywhere (S = 0 for every particle and ghost) and no
     artificial stress: the pair stress is the scalar -(p_i / rho_i^2 + p_j / rho_j^2 + Pi_ij)
@@ -242,10 +331,14 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
     mumax = 0.0
     acc_w = 0.0
     axis_r = 0.0
+    lane[_A_RHO:_A_RHO + _ACC, :NL] = 0.0
     kk = offsets[i]
     end = offsets[i + 1]
     while kk < end:
-        # phase 1: the next LANES pairs inside the support, one buffer column each
+        # phase 1a: the next LANES pairs inside the support, their separation and h_ij in
+        # the buffer and their index in jb; a Verlet-skin pair or a coincident one is
+        # written and then overwritten by the next (no branch to mispredict), and costs
+        # no more than its distance (about 30 % of a 2D row's listed pairs at h = 1.5 dx)
         nl = 0
         while kk < end and nl < NL:
             j = indices[kk]
@@ -261,37 +354,41 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
                 d2 = xi2 - x[j, 2]
                 r2 += d2 * d2
             hij = 0.5 * (hi + h[j])
-            # written in any case, kept (nl advanced) only inside the support: a Verlet-skin
-            # pair or a coincident one is overwritten by the next (no branch to mispredict);
             # a NaN distance is dropped, as the scalar loop drops it (its kernel derivative
             # is 0 there): the run's finiteness check stops on the particle's own state
             inside = r2 > 0.0 and r2 < kappa2 * hij * hij
             buf[_D, nl] = d0
-            buf[_W, nl] = vi0 - v[j, 0]
             if DIM >= 2:
                 buf[_D + 1, nl] = d1
-                buf[_W + 1, nl] = vi1 - v[j, 1]
             if DIM == 3:
                 buf[_D + 2, nl] = d2
-                buf[_W + 2, nl] = vi2 - v[j, 2]
             buf[_H, nl] = hij
-            buf[_M, nl] = mass[j]
-            buf[_RHO, nl] = rho[j]
-            buf[_C, nl] = c[j]
-            buf[_P, nl] = coef[j, 6]
-            buf[_VOL, nl] = coef[j, 7]
-            if not GAS:
-                buf[_SP, nl] = spacing[j]
-                if copy_dev:  # else S = 0 everywhere: the buffer's rows stay the zeros they are
-                    _copy_voigt(DIM, buf, _S, nl, coef, j)
-                if astress_i and not (as_mask and R[j, 6] != 0.0):
-                    buf[_AS, nl] = 1.0
-                    _copy_voigt(DIM, buf, _R, nl, R, j)
-                else:
-                    buf[_AS, nl] = 0.0
-            if RZ:
-                buf[_RZ, nl] = rzr[j]
+            jb[nl] = j
             nl += 1 if inside else 0
+        # phase 1b: the other fields of the pairs kept, one buffer column each
+        for k in range(nl):
+            j = jb[k]
+            buf[_W, k] = vi0 - v[j, 0]
+            if DIM >= 2:
+                buf[_W + 1, k] = vi1 - v[j, 1]
+            if DIM == 3:
+                buf[_W + 2, k] = vi2 - v[j, 2]
+            buf[_M, k] = mass[j]
+            buf[_RHO, k] = rho[j]
+            buf[_C, k] = c[j]
+            buf[_P, k] = coef[j, 6]
+            buf[_VOL, k] = coef[j, 7]
+            if not GAS:
+                buf[_SP, k] = spacing[j]
+                if copy_dev:  # else S = 0 everywhere: the buffer's rows stay the zeros they are
+                    _copy_voigt(DIM, buf, _S, k, coef, j)
+                if astress_i and not (as_mask and R[j, 6] != 0.0):
+                    buf[_AS, k] = 1.0
+                    _copy_voigt(DIM, buf, _R, k, R, j)
+                else:
+                    buf[_AS, k] = 0.0
+            if RZ:
+                buf[_RZ, k] = rzr[j]
         if nl == 0:
             break
         # padding: a pair at q = 4, every term zero (finite fields, no NaN)
@@ -316,6 +413,7 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
         # phase 2: LANES pairs at once (branch-free: vectorised)
         if GAS:  # the scalar pair stress of a gas (this function's docstring)
             for k in range(NL):
+                (acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02, l10, l11, l12, l20, l21, l22, acc_w, axis_r) = _lanes_load(DIM, RZ, lane, k)
                 (w0, w1, w2, r2, vdotx, hij, hinv, hinv_d, wq,
                  g0, g1, g2, vdotgrad) = _pair_kernel(DIM, buf, k, norm)
                 mj = buf[_M, k]
@@ -354,8 +452,10 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
                 ax0 -= cx * w0 * wij
                 ax1 -= cx * w1 * wij
                 ax2 -= cx * w2 * wij
+                _lanes_store(DIM, RZ, lane, k, acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02, l10, l11, l12, l20, l21, l22, acc_w, axis_r)
         else:
             for k in range(NL):
+                (acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02, l10, l11, l12, l20, l21, l22, acc_w, axis_r) = _lanes_load(DIM, RZ, lane, k)
                 (w0, w1, w2, r2, vdotx, hij, hinv, hinv_d, wq,
                  g0, g1, g2, vdotgrad) = _pair_kernel(DIM, buf, k, norm)
                 mj = buf[_M, k]
@@ -477,9 +577,33 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
                 ax0 -= cx * w0 * wij
                 ax1 -= cx * w1 * wij
                 ax2 -= cx * w2 * wij
+                _lanes_store(DIM, RZ, lane, k, acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02, l10, l11, l12, l20, l21, l22, acc_w, axis_r)
         for k in range(NL):
             if buf[_MU, k] > mumax:
                 mumax = buf[_MU, k]
+    # the lanes' partial sums, each in lane order
+    acc_rho = _lane_sum(lane, _A_RHO, NL)
+    acc_e = _lane_sum(lane, _A_E, NL)
+    av0 = _lane_sum(lane, _A_V, NL)
+    ax0 = _lane_sum(lane, _A_X, NL)
+    l00 = _lane_sum(lane, _A_L, NL)
+    acc_w = _lane_sum(lane, _A_W, NL)
+    if DIM >= 2:
+        av1 = _lane_sum(lane, _A_V + 1, NL)
+        ax1 = _lane_sum(lane, _A_X + 1, NL)
+        l01 = _lane_sum(lane, _A_L + 1, NL)
+        l10 = _lane_sum(lane, _A_L + 3, NL)
+        l11 = _lane_sum(lane, _A_L + 4, NL)
+    if DIM == 3:
+        av2 = _lane_sum(lane, _A_V + 2, NL)
+        ax2 = _lane_sum(lane, _A_X + 2, NL)
+        l02 = _lane_sum(lane, _A_L + 2, NL)
+        l12 = _lane_sum(lane, _A_L + 5, NL)
+        l20 = _lane_sum(lane, _A_L + 6, NL)
+        l21 = _lane_sum(lane, _A_L + 7, NL)
+        l22 = _lane_sum(lane, _A_L + 8, NL)
+    if RZ:
+        axis_r = _lane_sum(lane, _A_AXIS, NL)
     if RZ:
         av0 += axis_r
         acc_e -= vi0 * axis_r
@@ -521,10 +645,11 @@ def _batched_rows(n_real, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coe
     buffer each); DIM, MODE, GAS compile-time constants."""
     n_blocks = (n_real + _BLOCK - 1) // _BLOCK
     for blk in nb.prange(n_blocks):
-        buf = np.zeros((_FIELDS, LANES))
+        buf = np.zeros((_FIELDS + _ACC, LANES))
+        jb = np.zeros(LANES, np.int64)
         for i in range(blk * _BLOCK, min(n_real, (blk + 1) * _BLOCK)):
             _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, offsets,
-                         indices, alpha, beta, xsph_eps, flags, rzr, buf,
+                         indices, alpha, beta, xsph_eps, flags, rzr, buf, jb, buf,
                          drho, dv, de, L, vxsph, mu_max, wsum)
 
 
@@ -604,7 +729,7 @@ def rates_plain_gas(n_real, x, v, mass, rho, c, h, coef, offsets, indices,
                            xsph_eps, drho, dv, de, L, vxsph, mu_max, wsum)
 
 
-@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
+@nb.njit(cache=True, parallel=True, fastmath=RZ_FASTMATH)
 def rates_axisymmetric(n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
                        alpha, beta, xsph_eps, flags, rzr, drho, dv, de, L, vxsph,
                        mu_max, wsum):
@@ -614,7 +739,7 @@ def rates_axisymmetric(n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets,
                   vxsph, mu_max, wsum)
 
 
-@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
+@nb.njit(cache=True, parallel=True, fastmath=RZ_FASTMATH)
 def rates_axisymmetric_gas(n_real, x, v, mass, rho, c, h, coef, offsets, indices,
                            alpha, beta, xsph_eps, rzr, drho, dv, de, L, vxsph, mu_max, wsum):
     """rates_axisymmetric for a gas (see rates_plain_gas)."""
