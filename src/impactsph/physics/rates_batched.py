@@ -147,66 +147,66 @@ _ACC = 19
 
 
 @nb.njit(cache=True, inline="always")
-def _lanes_load(DIM, RZ, lane, k):
+def _lanes_load(DIM, RZ, buf, k):
     """Lane k's partial sums (the order of ``_batched_row``'s accumulators); those the
     dimension does not use are 0 and never stored."""
     l01 = l02 = l10 = l11 = l12 = l20 = l21 = l22 = 0.0
     av1 = av2 = ax1 = ax2 = axis_r = 0.0
     if DIM >= 2:
-        av1 = lane[_A_V + 1, k]
-        ax1 = lane[_A_X + 1, k]
-        l01 = lane[_A_L + 1, k]
-        l10 = lane[_A_L + 3, k]
-        l11 = lane[_A_L + 4, k]
+        av1 = buf[_A_V + 1, k]
+        ax1 = buf[_A_X + 1, k]
+        l01 = buf[_A_L + 1, k]
+        l10 = buf[_A_L + 3, k]
+        l11 = buf[_A_L + 4, k]
     if DIM == 3:
-        av2 = lane[_A_V + 2, k]
-        ax2 = lane[_A_X + 2, k]
-        l02 = lane[_A_L + 2, k]
-        l12 = lane[_A_L + 5, k]
-        l20 = lane[_A_L + 6, k]
-        l21 = lane[_A_L + 7, k]
-        l22 = lane[_A_L + 8, k]
+        av2 = buf[_A_V + 2, k]
+        ax2 = buf[_A_X + 2, k]
+        l02 = buf[_A_L + 2, k]
+        l12 = buf[_A_L + 5, k]
+        l20 = buf[_A_L + 6, k]
+        l21 = buf[_A_L + 7, k]
+        l22 = buf[_A_L + 8, k]
     if RZ:
-        axis_r = lane[_A_AXIS, k]
-    return (lane[_A_RHO, k], lane[_A_E, k], lane[_A_V, k], av1, av2, lane[_A_X, k], ax1, ax2,
-            lane[_A_L, k], l01, l02, l10, l11, l12, l20, l21, l22, lane[_A_W, k], axis_r)
+        axis_r = buf[_A_AXIS, k]
+    return (buf[_A_RHO, k], buf[_A_E, k], buf[_A_V, k], av1, av2, buf[_A_X, k], ax1, ax2,
+            buf[_A_L, k], l01, l02, l10, l11, l12, l20, l21, l22, buf[_A_W, k], axis_r)
 
 
 @nb.njit(cache=True, inline="always")
-def _lanes_store(DIM, RZ, lane, k, acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02,
+def _lanes_store(DIM, RZ, buf, k, acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02,
                  l10, l11, l12, l20, l21, l22, acc_w, axis_r):
     """Lane k's partial sums back (the inverse of ``_lanes_load``)."""
-    lane[_A_RHO, k] = acc_rho
-    lane[_A_E, k] = acc_e
-    lane[_A_V, k] = av0
-    lane[_A_X, k] = ax0
-    lane[_A_L, k] = l00
-    lane[_A_W, k] = acc_w
+    buf[_A_RHO, k] = acc_rho
+    buf[_A_E, k] = acc_e
+    buf[_A_V, k] = av0
+    buf[_A_X, k] = ax0
+    buf[_A_L, k] = l00
+    buf[_A_W, k] = acc_w
     if DIM >= 2:
-        lane[_A_V + 1, k] = av1
-        lane[_A_X + 1, k] = ax1
-        lane[_A_L + 1, k] = l01
-        lane[_A_L + 3, k] = l10
-        lane[_A_L + 4, k] = l11
+        buf[_A_V + 1, k] = av1
+        buf[_A_X + 1, k] = ax1
+        buf[_A_L + 1, k] = l01
+        buf[_A_L + 3, k] = l10
+        buf[_A_L + 4, k] = l11
     if DIM == 3:
-        lane[_A_V + 2, k] = av2
-        lane[_A_X + 2, k] = ax2
-        lane[_A_L + 2, k] = l02
-        lane[_A_L + 5, k] = l12
-        lane[_A_L + 6, k] = l20
-        lane[_A_L + 7, k] = l21
-        lane[_A_L + 8, k] = l22
+        buf[_A_V + 2, k] = av2
+        buf[_A_X + 2, k] = ax2
+        buf[_A_L + 2, k] = l02
+        buf[_A_L + 5, k] = l12
+        buf[_A_L + 6, k] = l20
+        buf[_A_L + 7, k] = l21
+        buf[_A_L + 8, k] = l22
     if RZ:
-        lane[_A_AXIS, k] = axis_r
+        buf[_A_AXIS, k] = axis_r
 
 
 @nb.njit(cache=True, inline="always")
-def _lane_sum(lane, row, NL):
+def _lane_sum(buf, row, NL):
     """The lanes of one accumulator summed in lane order (a fixed order: the sum does
     not depend on how the compiler vectorised the lanes)."""
     s = 0.0
     for k in range(NL):
-        s += lane[row, k]
+        s += buf[row, k]
     return s
 
 
@@ -253,11 +253,11 @@ def _pair_kernel(DIM, buf, k, norm):
 
 @nb.njit(cache=True, inline="always")
 def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
-                 alpha, beta, xsph_eps, flags, rzr, buf, jb, lane,
+                 alpha, beta, xsph_eps, flags, rzr, buf, jb,
                  drho, dv, de, L, vxsph, mu_max, wsum):
     """All sums of real particle i (rates._rates_row's, cubic spline, plain gradient).
     DIM, MODE, GAS compile-time constants; buf (_FIELDS + _ACC, LANES) and jb (LANES,)
-    int64 scratch; lane: the buffer again, whose rows _A_* hold the lanes' partial sums.
+    int64 scratch (the rows _A_* of buf hold the lanes' partial sums).
 
     GAS: no deviatoric stress anywhere (S = 0 for every particle and ghost) and no
     artificial stress: the pair stress is the scalar -(p_i / rho_i^2 + p_j / rho_j^2 + Pi_ij)
@@ -331,7 +331,7 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
     mumax = 0.0
     acc_w = 0.0
     axis_r = 0.0
-    lane[_A_RHO:_A_RHO + _ACC, :NL] = 0.0
+    buf[_A_RHO:_A_RHO + _ACC, :NL] = 0.0
     kk = offsets[i]
     end = offsets[i + 1]
     while kk < end:
@@ -413,7 +413,8 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
         # phase 2: LANES pairs at once (branch-free: vectorised)
         if GAS:  # the scalar pair stress of a gas (this function's docstring)
             for k in range(NL):
-                (acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02, l10, l11, l12, l20, l21, l22, acc_w, axis_r) = _lanes_load(DIM, RZ, lane, k)
+                (acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02, l10, l11, l12, l20,
+                 l21, l22, acc_w, axis_r) = _lanes_load(DIM, RZ, buf, k)
                 (w0, w1, w2, r2, vdotx, hij, hinv, hinv_d, wq,
                  g0, g1, g2, vdotgrad) = _pair_kernel(DIM, buf, k, norm)
                 mj = buf[_M, k]
@@ -452,10 +453,12 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
                 ax0 -= cx * w0 * wij
                 ax1 -= cx * w1 * wij
                 ax2 -= cx * w2 * wij
-                _lanes_store(DIM, RZ, lane, k, acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02, l10, l11, l12, l20, l21, l22, acc_w, axis_r)
+                _lanes_store(DIM, RZ, buf, k, acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01,
+                             l02, l10, l11, l12, l20, l21, l22, acc_w, axis_r)
         else:
             for k in range(NL):
-                (acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02, l10, l11, l12, l20, l21, l22, acc_w, axis_r) = _lanes_load(DIM, RZ, lane, k)
+                (acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02, l10, l11, l12, l20,
+                 l21, l22, acc_w, axis_r) = _lanes_load(DIM, RZ, buf, k)
                 (w0, w1, w2, r2, vdotx, hij, hinv, hinv_d, wq,
                  g0, g1, g2, vdotgrad) = _pair_kernel(DIM, buf, k, norm)
                 mj = buf[_M, k]
@@ -577,33 +580,34 @@ def _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, off
                 ax0 -= cx * w0 * wij
                 ax1 -= cx * w1 * wij
                 ax2 -= cx * w2 * wij
-                _lanes_store(DIM, RZ, lane, k, acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01, l02, l10, l11, l12, l20, l21, l22, acc_w, axis_r)
+                _lanes_store(DIM, RZ, buf, k, acc_rho, acc_e, av0, av1, av2, ax0, ax1, ax2, l00, l01,
+                             l02, l10, l11, l12, l20, l21, l22, acc_w, axis_r)
         for k in range(NL):
             if buf[_MU, k] > mumax:
                 mumax = buf[_MU, k]
     # the lanes' partial sums, each in lane order
-    acc_rho = _lane_sum(lane, _A_RHO, NL)
-    acc_e = _lane_sum(lane, _A_E, NL)
-    av0 = _lane_sum(lane, _A_V, NL)
-    ax0 = _lane_sum(lane, _A_X, NL)
-    l00 = _lane_sum(lane, _A_L, NL)
-    acc_w = _lane_sum(lane, _A_W, NL)
+    acc_rho = _lane_sum(buf, _A_RHO, NL)
+    acc_e = _lane_sum(buf, _A_E, NL)
+    av0 = _lane_sum(buf, _A_V, NL)
+    ax0 = _lane_sum(buf, _A_X, NL)
+    l00 = _lane_sum(buf, _A_L, NL)
+    acc_w = _lane_sum(buf, _A_W, NL)
     if DIM >= 2:
-        av1 = _lane_sum(lane, _A_V + 1, NL)
-        ax1 = _lane_sum(lane, _A_X + 1, NL)
-        l01 = _lane_sum(lane, _A_L + 1, NL)
-        l10 = _lane_sum(lane, _A_L + 3, NL)
-        l11 = _lane_sum(lane, _A_L + 4, NL)
+        av1 = _lane_sum(buf, _A_V + 1, NL)
+        ax1 = _lane_sum(buf, _A_X + 1, NL)
+        l01 = _lane_sum(buf, _A_L + 1, NL)
+        l10 = _lane_sum(buf, _A_L + 3, NL)
+        l11 = _lane_sum(buf, _A_L + 4, NL)
     if DIM == 3:
-        av2 = _lane_sum(lane, _A_V + 2, NL)
-        ax2 = _lane_sum(lane, _A_X + 2, NL)
-        l02 = _lane_sum(lane, _A_L + 2, NL)
-        l12 = _lane_sum(lane, _A_L + 5, NL)
-        l20 = _lane_sum(lane, _A_L + 6, NL)
-        l21 = _lane_sum(lane, _A_L + 7, NL)
-        l22 = _lane_sum(lane, _A_L + 8, NL)
+        av2 = _lane_sum(buf, _A_V + 2, NL)
+        ax2 = _lane_sum(buf, _A_X + 2, NL)
+        l02 = _lane_sum(buf, _A_L + 2, NL)
+        l12 = _lane_sum(buf, _A_L + 5, NL)
+        l20 = _lane_sum(buf, _A_L + 6, NL)
+        l21 = _lane_sum(buf, _A_L + 7, NL)
+        l22 = _lane_sum(buf, _A_L + 8, NL)
     if RZ:
-        axis_r = _lane_sum(lane, _A_AXIS, NL)
+        axis_r = _lane_sum(buf, _A_AXIS, NL)
     if RZ:
         av0 += axis_r
         acc_e -= vi0 * axis_r
@@ -649,7 +653,7 @@ def _batched_rows(n_real, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coe
         jb = np.zeros(LANES, np.int64)
         for i in range(blk * _BLOCK, min(n_real, (blk + 1) * _BLOCK)):
             _batched_row(i, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coef, offsets,
-                         indices, alpha, beta, xsph_eps, flags, rzr, buf, jb, buf,
+                         indices, alpha, beta, xsph_eps, flags, rzr, buf, jb,
                          drho, dv, de, L, vxsph, mu_max, wsum)
 
 
