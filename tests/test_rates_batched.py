@@ -63,7 +63,7 @@ def rz_set(seed, damage=False):
     return s, radius
 
 
-@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("variant", ["plain", "damage", "no_ghosts_no_as", "no_xsph", "gas"])
 def test_batched_loop_equals_scalar_loop(dim, variant):
     s = random_set(dim, 50 + dim, ghosts=variant != "no_ghosts_no_as", damage=variant == "damage")
@@ -76,7 +76,7 @@ def test_batched_loop_equals_scalar_loop(dim, variant):
     # the rows are long enough for several batches, and some list pairs lie outside the support
     lanes = rates_batched.LANES if dim == 3 else rates_batched.LANES_PLANE
     rows = np.diff(s["nl"].offsets)
-    assert rows.max() > (2 * lanes if dim > 1 else lanes // 2)
+    assert rows.max() > 2 * lanes
     assert_close(a, b, 1e-12, skip=("vx",) if variant == "no_xsph" else ())
     if variant == "no_xsph":
         assert not b["vx"].any()
@@ -114,7 +114,7 @@ def test_a_gas_takes_the_gas_loop_and_a_solid_does_not(geometry, monkeypatch):
     assert len(calls) == 1
 
 
-@pytest.mark.parametrize("dim", [1, 2, 3])
+@pytest.mark.parametrize("dim", [2, 3])
 def test_batched_loop_matches_numpy_reference(dim):
     s = random_set(dim, 10 + dim)
     b = evaluate(s, True)
@@ -151,17 +151,20 @@ def test_a_nan_position_is_treated_as_in_the_scalar_loop():
 
 
 def test_options_outside_the_batched_loop_take_the_scalar_one():
-    assert rates_batched.applies(CUBIC_SPLINE, False, False, True, 4.0)
-    assert rates_batched.applies(CUBIC_SPLINE, False, False, False, 3.0)
-    for args in ((QUINTIC_SPLINE, False, False, True, 4.0), (GAUSSIAN, False, False, True, 4.0),
-                 (CUBIC_SPLINE, True, False, True, 4.0), (CUBIC_SPLINE, False, True, True, 4.0),
-                 (CUBIC_SPLINE, False, False, True, 3.0)):
+    for dim in (2, 3):
+        assert rates_batched.applies(CUBIC_SPLINE, False, False, True, 4.0, dim)
+        assert rates_batched.applies(CUBIC_SPLINE, False, False, False, 3.0, dim)
+    for args in ((QUINTIC_SPLINE, False, False, True, 4.0, 3), (GAUSSIAN, False, False, True, 4.0, 3),
+                 (CUBIC_SPLINE, True, False, True, 4.0, 3), (CUBIC_SPLINE, False, True, True, 4.0, 3),
+                 (CUBIC_SPLINE, False, False, True, 3.0, 3), (CUBIC_SPLINE, False, False, True, 4.0, 1)):
         assert not rates_batched.applies(*args), args
-    s = random_set(3, 5)
-    for opts in (dict(kernel=QUINTIC_SPLINE), dict(as_n=3.0), dict(correct_grad=True)):
-        a, b = evaluate(s, False, **opts), evaluate(s, True, **opts)
-        for key in KEYS:
-            assert np.array_equal(a[key], b[key]), (opts, key)
+    for s, opts_list in ((random_set(3, 5), (dict(kernel=QUINTIC_SPLINE), dict(as_n=3.0),
+                                             dict(correct_grad=True))),
+                         (random_set(1, 5), (dict(),))):  # 1D: always the scalar loop
+        for opts in opts_list:
+            a, b = evaluate(s, False, **opts), evaluate(s, True, **opts)
+            for key in KEYS:
+                assert np.array_equal(a[key], b[key]), (opts, key)
 
 
 @pytest.mark.skipif(numba.config.NUMBA_NUM_THREADS < 2, reason="needs two numba threads")

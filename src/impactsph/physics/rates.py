@@ -569,7 +569,7 @@ def compute_rates(
 
     batched: where ``rates_batched.applies`` (the cubic spline, the plain kernel
     gradient without the velocity-gradient correction, artificial stress n = 4 or
-    none; planar or r-z), the rows are evaluated eight pairs at a time in vector
+    none; 2D, 3D or r-z), the rows are evaluated eight pairs at a time in vector
     code (``physics/rates_batched.py``; equal to round-off).  False: always the
     scalar loop of this module (its oracle; ``sph.pair_loop = "scalar"``).
     """
@@ -577,7 +577,8 @@ def compute_rates(
         wsum = _NO_WSUM
     if damage is not None and use_astress:
         R = np.ascontiguousarray(np.column_stack((R[:, :6], damage)))
-    if batched and rates_batched.applies(kernel, correct_kernel, correct_grad, use_astress, as_n):
+    if batched and rates_batched.applies(kernel, correct_kernel, correct_grad, use_astress, as_n,
+                                             x.shape[1]):
         coef = _rate_coefficients(S, p, rho, mass)
         deviator = bool(S.any())  # a gas: S = 0 everywhere
         if not deviator and not use_astress:  # the gas loop: the scalar pair stress

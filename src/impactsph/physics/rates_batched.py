@@ -39,7 +39,8 @@ three together).
 
 Where it applies (``applies``): the cubic spline, the plain kernel gradient without
 the velocity-gradient correction, the artificial stress with n = 4 (or none), in
-1D, 2D, 3D and r-z.  Everything else keeps the scalar loop of rates.py.  On the
+2D, 3D and r-z.  Everything else, and every 1D run (about five pairs a row: the scalar
+loop is as fast there), keeps the scalar loop of rates.py.  On the
 project's 2-core AVX-512 machine (docs/performance.md, "The batched pair loop") one
 rate evaluation of the 3D solid block is 1.4-1.9x faster than the scalar loop, of a
 2D block 1.3x; the copy of phase 1 is then about half the time.
@@ -56,7 +57,7 @@ from ..kernels import CUBIC_SPLINE, kernel_norm
 from .pair_terms import outer_sub
 
 #: pairs per batch: 16 in 3D (two AVX-512 registers of doubles; ~76 pairs a row),
-#: 8 in 1D and 2D (~20 pairs a row: less padding in the last batch)
+#: 8 in 2D and r-z (~20 pairs a row: less padding in the last batch)
 LANES = 16
 LANES_PLANE = 8
 #: rows per buffer allocation inside the parallel loop
@@ -95,9 +96,12 @@ FLAG_DEVIATOR = 2
 
 
 def applies(kernel: int, correct_kernel: bool, correct_grad: bool, use_astress: bool,
-            as_n: float) -> bool:
-    """Whether the batched loop covers these options (else rates.py's scalar loop)."""
-    return (kernel == CUBIC_SPLINE and not correct_kernel and not correct_grad
+            as_n: float, dim: int) -> bool:
+    """Whether the batched loop covers these options (else rates.py's scalar loop); dim
+    the number of coordinates (2 in r-z).  Not in 1D: a 1D row holds about five pairs, so a
+    batch of LANES_PLANE is mostly padding, and the scalar loop was as fast or faster
+    there (docs/performance.md, "The test suite on a cold cache")."""
+    return (dim >= 2 and kernel == CUBIC_SPLINE and not correct_kernel and not correct_grad
             and (not use_astress or as_n == 4.0))
 
 
@@ -658,15 +662,6 @@ def _batched_rows(n_real, DIM, MODE, GAS, x, v, mass, rho, c, h, R, spacing, coe
 
 
 @nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
-def _plain_1d(
-        n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices, alpha, beta,
-        xsph_eps, flags, drho, dv, de, L, vxsph, mu_max, wsum):
-    _batched_rows(n_real, 1, MODE_PLAIN, False, x, v, mass, rho, c, h, R, spacing, coef,
-                  offsets, indices, alpha, beta, xsph_eps, flags, mass, drho, dv, de, L, vxsph,
-                  mu_max, wsum)
-
-
-@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
 def _plain_2d(
         n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices, alpha, beta,
         xsph_eps, flags, drho, dv, de, L, vxsph, mu_max, wsum):
@@ -681,15 +676,6 @@ def _plain_3d(
         xsph_eps, flags, drho, dv, de, L, vxsph, mu_max, wsum):
     _batched_rows(n_real, 3, MODE_PLAIN, False, x, v, mass, rho, c, h, R, spacing, coef,
                   offsets, indices, alpha, beta, xsph_eps, flags, mass, drho, dv, de, L, vxsph,
-                  mu_max, wsum)
-
-
-@nb.njit(cache=True, parallel=True, fastmath=BATCH_FASTMATH)
-def _plain_gas_1d(
-        n_real, x, v, mass, rho, c, h, coef, offsets, indices, alpha, beta, xsph_eps,
-        drho, dv, de, L, vxsph, mu_max, wsum):
-    _batched_rows(n_real, 1, MODE_PLAIN, True, x, v, mass, rho, c, h, coef, mass, coef,
-                  offsets, indices, alpha, beta, xsph_eps, 0, mass, drho, dv, de, L, vxsph,
                   mu_max, wsum)
 
 
@@ -711,16 +697,16 @@ def _plain_gas_3d(
                   mu_max, wsum)
 
 
-_PLAIN = {1: _plain_1d, 2: _plain_2d, 3: _plain_3d}
-_PLAIN_GAS = {1: _plain_gas_1d, 2: _plain_gas_2d, 3: _plain_gas_3d}
+_PLAIN = {2: _plain_2d, 3: _plain_3d}
+_PLAIN_GAS = {2: _plain_gas_2d, 3: _plain_gas_3d}
 
 
 def rates_plain(n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
                 alpha, beta, xsph_eps, flags, drho, dv, de, L, vxsph, mu_max, wsum):
     """rates.compute_rates, planar, in batches (see the module docstring).
     coef (Nt, 8): rates._rate_coefficients; flags: FLAG_ASTRESS | FLAG_DEVIATOR (set
-    it unless S is zero for every particle and ghost).  One compiled loop per
-    dimension (a run compiles only its own)."""
+    it unless S is zero for every particle and ghost).  2D or 3D (``applies``); one
+    compiled loop per dimension (a run compiles only its own)."""
     _PLAIN[x.shape[1]](n_real, x, v, mass, rho, c, h, R, spacing, coef, offsets, indices,
                        alpha, beta, xsph_eps, flags, drho, dv, de, L, vxsph, mu_max, wsum)
 
