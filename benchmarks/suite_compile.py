@@ -6,7 +6,8 @@
 Runs the default suite (``python -m pytest -q`` with the project's addopts, so in its
 pytest-xdist workers) on an empty numba cache, as CI and a fresh install see it, with the
 plugin ``benchmarks/_numba_compile_recorder.py`` recording every compilation in every
-worker.  Prints and writes (``--json``): the suite's wall time, the seconds spent in tests
+worker and in every Python process the tests start (through a ``sitecustomize.py`` on
+PYTHONPATH).  Prints and writes (``--json``): the suite's wall time, the seconds spent in tests
 (pytest's ``--durations=0``, all workers summed), the seconds of compilation among them
 (outermost compilations only; a kernel's callees are inside it), the kernels by compile
 time with the workers that compiled them (a kernel compiled in two workers at once is paid
@@ -63,11 +64,14 @@ def summarise(log_dir: str, top: int) -> dict:
     return {
         "compile_seconds": total,
         "compilations": sum(len(r) for r in per_worker.values()),
+        "processes": len(per_worker),
+        "subprocess_compile_seconds": sum(r[1] for w, rows in per_worker.items()
+                                          if w.startswith("subprocess") for r in rows),
         "kernels": len(kernel_s),
-        "compiled_in_more_than_one_worker": sorted(n for n, w in kernel_workers.items() if len(w) > 1),
+        "compiled_in_more_than_one_process": sorted(n for n, w in kernel_workers.items() if len(w) > 1),
         "seconds_paid_twice": total - sum(once.values()),
         "per_worker_compile_seconds": {w: sum(r[1] for r in rows) for w, rows in per_worker.items()},
-        "top_kernels": [{"kernel": n, "seconds": round(s, 2), "workers": len(kernel_workers[n]),
+        "top_kernels": [{"kernel": n, "seconds": round(s, 2), "processes": len(kernel_workers[n]),
                          "first_test": kernel_first[n]}
                         for n, s in sorted(kernel_s.items(), key=lambda kv: -kv[1])[:top]],
         "files": [{"file": f, "compile_seconds": round(s, 2)}
@@ -88,8 +92,14 @@ def main(argv=None) -> int:
     cold = not any(Path(cache).iterdir())
     log_dir = os.path.join(tmp.name, "compile_log")
     os.makedirs(log_dir)
+    site = os.path.join(tmp.name, "site")  # the recorder in every Python process the tests start
+    os.makedirs(site)
+    Path(site, "sitecustomize.py").write_text(
+        "import os\nif os.environ.get('IMPACTSPH_COMPILE_LOG'):\n"
+        "    import _numba_compile_recorder\n    _numba_compile_recorder.install()\n")
     env = dict(os.environ, NUMBA_CACHE_DIR=cache, IMPACTSPH_COMPILE_LOG=log_dir)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(HERE), env.get("PYTHONPATH", "")) if p)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (site, str(HERE), env.get("PYTHONPATH", ""))
+                                        if p)
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "_numba_compile_recorder", "--durations=0",
            *a.pytest_args]
     t0 = time.perf_counter()
@@ -110,7 +120,7 @@ def main(argv=None) -> int:
           f"(all workers), of which compilation {result['compile_seconds']:.0f} s "
           f"({result['kernels']} kernels; paid twice {result['seconds_paid_twice']:.0f} s)")
     for k in result["top_kernels"]:
-        print(f"  {k['seconds']:7.1f} s  {k['workers']}  {k['kernel']}  <- {k['first_test']}")
+        print(f"  {k['seconds']:7.1f} s  {k['processes']}  {k['kernel']}  <- {k['first_test']}")
     if a.json:
         Path(a.json).write_text(json.dumps(result, indent=1) + "\n")
     if proc.returncode:
