@@ -100,8 +100,10 @@ def main(argv=None) -> int:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache, IMPACTSPH_COMPILE_LOG=log_dir)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (site, str(HERE), env.get("PYTHONPATH", ""))
                                         if p)
+    # the recorder is imported by sitecustomize before pytest loads it as a plugin, so pytest
+    # cannot rewrite its asserts (it has none) and would warn once per process
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "_numba_compile_recorder", "--durations=0",
-           *a.pytest_args]
+           "-W", "ignore::pytest.PytestAssertRewriteWarning", *a.pytest_args]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     wall = time.perf_counter() - t0
