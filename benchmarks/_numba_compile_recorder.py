@@ -7,7 +7,7 @@ the tests start (``impactsph run`` subprocesses, MPI ranks).  numba's ``numba:co
 brackets each compilation of a dispatcher (a load from numba's cache is not one); only the
 outermost are kept, so a kernel's time includes the callees compiled inside it.  Each
 process writes ``IMPACTSPH_COMPILE_LOG/<worker>_<pid>.json`` at its exit: a list of
-[dispatcher, seconds, test node id] rows, the node id that of the test running when the
+[dispatcher, seconds, test node id, start (Unix time)] rows, the node id that of the test running when the
 compilation started (a fixture's compilation counts for the test that set it up; a
 subprocess's, for the test that started it, marked ``subprocess of``).  A process killed by
 a signal writes nothing (the SIGKILL restart tests' children).
@@ -63,7 +63,8 @@ def install(kind: str = "subprocess") -> None:
             d = event.data.get("dispatcher")
             f = getattr(d, "py_func", None)
             name = f"{getattr(f, '__module__', '?')}.{getattr(f, '__qualname__', str(d))}"
-            _ROWS.append([name, time.perf_counter() - self.t0, _TEST["id"]])
+            _ROWS.append([name, time.perf_counter() - self.t0, _TEST["id"],
+                          time.time() - (time.perf_counter() - self.t0)])
 
     numba_event.register("numba:compile", _Recorder())
     if kind == "subprocess" and os.environ.get(_ENV_TEST):

@@ -45,20 +45,20 @@ def summarise(log_dir: str, top: int) -> dict:
     """The recorder's per-process files -> totals, kernels and files (module docstring)."""
     per_worker = {}
     for f in sorted(glob.glob(os.path.join(log_dir, "*.json"))):
-        per_worker[Path(f).stem] = json.load(open(f))
+        per_worker[Path(f).stem] = json.loads(Path(f).read_text())
     kernel_s = collections.defaultdict(float)
     kernel_workers = collections.defaultdict(set)
-    kernel_first = {}
+    kernel_first = {}  # kernel -> (start, test) of its earliest compilation in any process
     file_s = collections.defaultdict(float)
     for worker, rows in per_worker.items():
-        for name, sec, test in rows:
+        for name, sec, test, start in rows:
             kernel_s[name] += sec
             kernel_workers[name].add(worker)
-            kernel_first.setdefault(name, test)
+            kernel_first[name] = min(kernel_first.get(name, (start, test)), (start, test))
             file_s[test.split("::")[0]] += sec
     once = {}
     for rows in per_worker.values():
-        for name, sec, _ in rows:
+        for name, sec, *_ in rows:
             once[name] = max(once.get(name, 0.0), sec)
     total = sum(kernel_s.values())
     return {
@@ -72,7 +72,7 @@ def summarise(log_dir: str, top: int) -> dict:
         "seconds_paid_twice": total - sum(once.values()),
         "per_worker_compile_seconds": {w: sum(r[1] for r in rows) for w, rows in per_worker.items()},
         "top_kernels": [{"kernel": n, "seconds": round(s, 2), "processes": len(kernel_workers[n]),
-                         "first_test": kernel_first[n]}
+                         "first_test": kernel_first[n][1]}
                         for n, s in sorted(kernel_s.items(), key=lambda kv: -kv[1])[:top]],
         "files": [{"file": f, "compile_seconds": round(s, 2)}
                   for f, s in sorted(file_s.items(), key=lambda kv: -kv[1])[:top]],
