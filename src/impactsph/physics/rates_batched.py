@@ -39,8 +39,8 @@ three together).
 
 Where it applies (``applies``): the cubic spline, the plain kernel gradient without
 the velocity-gradient correction, the artificial stress with n = 4 (or none), in
-2D, 3D and r-z.  Everything else, and every 1D run (about five pairs a row: the scalar
-loop is as fast there), keeps the scalar loop of rates.py.  On the
+2D, 3D and r-z.  Everything else, and every 1D run (six to eight pairs a row: the scalar
+loop is within 15 % of it there, and faster on some decks), keeps the scalar loop of rates.py.  On the
 project's 2-core AVX-512 machine (docs/performance.md, "The batched pair loop") one
 rate evaluation of the 3D solid block is 1.4-1.9x faster than the scalar loop, of a
 2D block 1.3x; the copy of phase 1 is then about half the time.
@@ -98,9 +98,9 @@ FLAG_DEVIATOR = 2
 def applies(kernel: int, correct_kernel: bool, correct_grad: bool, use_astress: bool,
             as_n: float, dim: int) -> bool:
     """Whether the batched loop covers these options (else rates.py's scalar loop); dim
-    the number of coordinates (2 in r-z).  Not in 1D: a 1D row holds about five pairs, so a
-    batch of LANES_PLANE is mostly padding, and the scalar loop was as fast or faster
-    there (docs/performance.md, "The test suite on a cold cache")."""
+    the number of coordinates (2 in r-z).  Not in 1D: a 1D row holds six to eight pairs, so a
+    batch of LANES_PLANE is mostly padding, and the scalar loop measured 0.5-1.15x its
+    rate time there (docs/performance.md, "The test suite on a cold cache")."""
     return (dim >= 2 and kernel == CUBIC_SPLINE and not correct_kernel and not correct_grad
             and (not use_astress or as_n == 4.0))
 
